@@ -142,6 +142,8 @@ def _parse(path: str, text: str) -> BvhClip:
             pos += 3
             expect('CHANNELS')
             n = int(tokens[pos])
+            if pos + 1 + n > len(tokens):
+                raise BvhError(f'{path}: truncated BVH: the file ends inside the HIERARCHY')
             channels = tokens[pos + 1:pos + 1 + n]
             pos += 1 + n
             bad = [c for c in channels if c not in _VALID_CHANNELS]
@@ -171,7 +173,7 @@ def _parse(path: str, text: str) -> BvhClip:
         else:
             raise BvhError(f'{path}: malformed BVH: unexpected {word!r} in HIERARCHY')
     if stack or not joints:
-        raise BvhError(f'{path}: malformed BVH: incomplete HIERARCHY')
+        raise BvhError(f'{path}: truncated BVH: the file ends inside the HIERARCHY')
     expect('MOTION')
     expect('Frames:')
     count = int(tokens[pos])

@@ -1,0 +1,35 @@
+"""``hmp synth``: a procedural motion of the default human as a bag."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..cli import CommandError
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--out', type=Path, required=True, help='output bag (.mcap or .db3)')
+    parser.add_argument('--seconds', type=float, default=20.0, help='duration (default 20)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--rate', type=float, default=30.0, help='rate in Hz (default 30)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default=None,
+                        help='storage plugin (default: from the suffix, else mcap)')
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing bag')
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bag_io import write_human_bag
+    from ..kinematics import HumanModel
+    from ..synth import synthesize_stamped
+
+    if not (args.seconds > 0 and args.rate > 0):
+        raise CommandError('--seconds and --rate must be positive')
+    stamps, states = synthesize_stamped(args.seconds, args.seed, args.rate)
+    try:
+        path = write_human_bag(args.out, stamps, states, HumanModel.default().to_urdf(),
+                               args.storage, overwrite=args.overwrite)
+    except (OSError, ValueError) as exc:
+        raise CommandError(f'{args.out}: {exc}') from exc
+    print(f'wrote {path}: {len(states)} states, {args.seconds:g} s at {args.rate:g} Hz')
+    return 0
