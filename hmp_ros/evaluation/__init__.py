@@ -1,0 +1,1 @@
+"""Experiments of the seed paper on our data: metrics, baselines, reports."""
