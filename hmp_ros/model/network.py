@@ -1,0 +1,137 @@
+r"""The position-velocity recurrent encoder-decoder with control input δ.
+
+After the seed paper's section "Human Model" (VRED with stacked GRU cells).
+States are 66-D exp-map states (:mod:`hmp_ros.skeleton`); ``v_t = s_t -
+s_{t-1}`` is the finite-difference velocity.
+
+Per step the recurrent unit (``layers`` stacked GRU cells of ``hidden``
+units, one ``torch.nn.GRU`` shared by encoder and decoder) reads
+
+    x_t = ( (s_t[3:] - μ_s) / σ_s ,  (v_t - μ_v) / σ_v )      (63 + 66 = 129)
+
+-- the base position ``s_t[0:3]`` is never fed, only its velocity -- and a
+linear layer turns its top output into a velocity ``v̂ = σ_v y + μ_v`` (66,
+de-normalised; with ``velocity_skip`` the fed velocity is added as well, so
+the unit then predicts a change of velocity). The statistics μ, σ are those of
+the training data (:mod:`hmp_ros.model.normalization`).
+
+Encoder (observed frames ``s_0 .. s_{H-1}``, teacher-forced): inputs ``x_1 ..
+x_{H-1}``; the output after ``x_t`` is the velocity ``v̂_{t+1}`` towards the
+next frame. ``s_t + v̂_{t+1}`` for ``t = 1 .. H-2`` reconstructs the observed
+frames ``2 .. H-1`` (part of the training loss); the last output ``v̂_H``
+starts the prediction.
+
+Decoder with control input δ of shape (B, T, 66) in exp-map state units;
+prediction step ``k = 0 .. T-1`` produces state ``ŝ_k`` (frame ``H + k``)::
+
+    u_k   = v̂_k + δ_k               # the fed (controlled) velocity
+    ŝ_k   = ŝ_{k-1} + u_k           # residual connection; ŝ_{-1} = s_{H-1}
+    input of the next step: x = ((ŝ_k[3:] - μ_s)/σ_s, (u_k - μ_v)/σ_v)
+    v̂_{k+1} = network output after that input   (v̂_0 = encoder's v̂_H)
+
+So δ_k moves ŝ_k directly and every later state through the fed-back
+input; it never changes ``ŝ_0 .. ŝ_{k-1}``. δ = 0 (training) is exactly the
+plain prediction. The decoder feeds back its own predictions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Optional, Tuple
+
+import torch
+from torch import nn
+
+from ..skeleton import STATE_DIM
+from .normalization import STATE_INPUT_DIM, VELOCITY_DIM, Normalization
+
+INPUT_DIM = STATE_INPUT_DIM + VELOCITY_DIM  # 129
+
+
+@dataclass
+class NetworkConfig:
+    hidden: int = 256
+    layers: int = 3
+    velocity_skip: bool = False
+
+    def __post_init__(self):
+        for name in ('hidden', 'layers'):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f'{name} must be a positive integer, got {value!r}')
+        if not isinstance(self.velocity_skip, bool):
+            raise ValueError(f'velocity_skip must be a boolean, got {self.velocity_skip!r}')
+
+    def to_dict(self):
+        return asdict(self)
+
+
+class MotionNetwork(nn.Module):
+    def __init__(self, config: NetworkConfig, normalization: Optional[Normalization] = None):
+        super().__init__()
+        self.config = config
+        self.gru = nn.GRU(INPUT_DIM, config.hidden, config.layers, batch_first=True)
+        self.out = nn.Linear(config.hidden, VELOCITY_DIM)
+        # Start near "keep the current velocity" / "no motion": small outputs.
+        nn.init.uniform_(self.out.weight, -1e-3, 1e-3)
+        nn.init.zeros_(self.out.bias)
+        self.normalization = normalization or Normalization.identity()
+        for name, value in self.normalization.tensors().items():
+            # Not in the state dict: the checkpoint carries them in its config.
+            self.register_buffer(name, value, persistent=False)
+
+    # -- pieces -----------------------------------------------------------
+    def _inputs(self, states: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
+        return torch.cat(((states[..., 3:] - self.state_mean) / self.state_std,
+                          (velocity - self.velocity_mean) / self.velocity_std), dim=-1)
+
+    def _velocity(self, output: torch.Tensor, fed: torch.Tensor) -> torch.Tensor:
+        v = self.out(output) * self.velocity_std + self.velocity_mean
+        return v + fed if self.config.velocity_skip else v
+
+    def encode(self, history: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """(B, H, 66) observed states -> velocities v̂_2..v̂_H (B, H-1, 66), GRU state."""
+        if history.dim() != 3 or history.shape[-1] != STATE_DIM or history.shape[1] < 2:
+            raise ValueError(f'history must be (B, H>=2, {STATE_DIM}), got {tuple(history.shape)}')
+        velocity = history[:, 1:] - history[:, :-1]
+        output, hidden = self.gru(self._inputs(history[:, 1:], velocity))
+        return self._velocity(output, velocity), hidden
+
+    def decode(self, last_state: torch.Tensor, first_velocity: torch.Tensor,
+               hidden: torch.Tensor, horizon: int,
+               delta: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """Roll the decoder ``horizon`` steps from the encoder's result (see module doc)."""
+        if delta is not None and (delta.dim() != 3 or delta.shape[1] < horizon
+                                  or delta.shape[-1] != STATE_DIM):
+            raise ValueError(f'delta must be (B, {horizon}, {STATE_DIM}), got {tuple(delta.shape)}')
+        states = []
+        state, velocity = last_state, first_velocity
+        for k in range(horizon):
+            fed = velocity if delta is None else velocity + delta[:, k]
+            state = state + fed
+            states.append(state)
+            if k + 1 < horizon:
+                output, hidden = self.gru(self._inputs(state, fed)[:, None], hidden)
+                velocity = self._velocity(output[:, 0], fed)
+        return torch.stack(states, dim=1)
+
+    # -- whole passes -----------------------------------------------------
+    def predict(self, history: torch.Tensor, horizon: int,
+                delta: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """(B, H, 66) observed -> (B, horizon, 66) predicted frames H .. H+horizon-1."""
+        velocities, hidden = self.encode(history)
+        return self.decode(history[:, -1], velocities[:, -1], hidden, horizon, delta)
+
+    def forward(self, window: torch.Tensor, observed: int) -> torch.Tensor:
+        """Training pass over (B, L, 66) windows (δ = 0).
+
+        Returns (B, L-2, 66): the teacher-forced reconstructions of frames
+        2 .. observed-1 followed by the free-running prediction of frames
+        observed .. L-1, i.e. the estimate of ``window[:, 2:]``.
+        """
+        history = window[:, :observed]
+        velocities, hidden = self.encode(history)
+        reconstruction = history[:, 1:-1] + velocities[:, :-1]
+        prediction = self.decode(history[:, -1], velocities[:, -1], hidden,
+                                 window.shape[1] - observed)
+        return torch.cat((reconstruction, prediction), dim=1)

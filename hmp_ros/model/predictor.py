@@ -1,0 +1,128 @@
+"""Prediction API of the motion network for the optimiser and the nodes.
+
+    predictor = MotionPredictor.from_checkpoint('models/hmp_default.safetensors')
+    future = predictor.predict(history, horizon=45)            # δ = 0
+    future = predictor.predict(history, 45, delta=delta)       # δ requires_grad ok
+
+``history`` is (B, H, 66) exp-map states (one row per person, continuous in
+time, ``H >= observed`` frames at the model rate, normally 30 at 30 Hz); the
+last ``observed`` frames are used (the length the network was trained on).
+The result is (B, horizon, 66): frames H .. H+horizon-1, continuing the
+caller's exp-maps on their branch (:mod:`hmp_ros.model.continuity`).
+``horizon`` may exceed the training horizon. δ has the shape of the result
+and acts as described in :mod:`hmp_ros.model.network` (δ_k changes step k
+and all later steps). Gradients flow to δ only; the history is data.
+
+Per call the encoder runs once over the history (one fused GRU pass) and the
+decoder loop then runs ``horizon`` steps; without a δ that requires grad the
+whole call runs under ``torch.inference_mode``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional, Union
+
+import numpy as np
+import torch
+
+from .. import state as state_layout
+from ..skeleton import STATE_DIM
+from .checkpoint import Checkpoint, ModelSpec, load_checkpoint
+from .continuity import apply_branch, branch_offsets, canonical_windows
+from .network import MotionNetwork
+
+ArrayLike = Union[np.ndarray, torch.Tensor]
+
+
+class MotionPredictor:
+    def __init__(self, network: MotionNetwork, spec: ModelSpec, device='cpu',
+                 dtype: torch.dtype = torch.float32, source: Optional[Path] = None):
+        self.spec = spec
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.source = source
+        self.network = network.to(device=self.device, dtype=dtype).eval()
+        for p in self.network.parameters():
+            p.requires_grad_(False)
+
+    @classmethod
+    def from_checkpoint(cls, path, device='cpu', dtype: torch.dtype = torch.float32
+                        ) -> 'MotionPredictor':
+        checkpoint: Checkpoint = load_checkpoint(path)
+        return cls(checkpoint.network(), checkpoint.spec, device, dtype, checkpoint.path)
+
+    # -- properties -------------------------------------------------------
+    @property
+    def rate(self) -> float:
+        return self.spec.rate
+
+    @property
+    def observed(self) -> int:
+        """Frames of history the network reads (the training length)."""
+        return self.spec.observed
+
+    @property
+    def predicted(self) -> int:
+        """Prediction horizon the network was trained on (longer is allowed)."""
+        return self.spec.predicted
+
+    # -- prediction -------------------------------------------------------
+    def _prepare(self, history: ArrayLike):
+        if torch.is_tensor(history):
+            array = history.detach().cpu().to(torch.float64).numpy()
+        else:
+            array = np.asarray(history, dtype=np.float64)
+        single = array.ndim == 2
+        if single:
+            array = array[None]
+        if array.ndim != 3 or array.shape[-1] != STATE_DIM:
+            raise ValueError(f'history must be (B, H, {STATE_DIM}) exp-map states, '
+                             f'got shape {tuple(array.shape)}')
+        if array.shape[1] < self.observed:
+            raise ValueError(f'history has {array.shape[1]} frames; the network needs at '
+                             f'least {self.observed} ({self.observed / self.rate:.2f} s at '
+                             f'{self.rate:g} Hz)')
+        if array.shape[0] < 1:
+            raise ValueError('history holds no person (batch size 0)')
+        if not np.all(np.isfinite(array)):
+            raise ValueError('history contains non-finite values')
+        window = array[:, -self.observed:]
+        canon = canonical_windows(window)
+        k = branch_offsets(window[:, -1], canon[:, -1])
+        tensor = torch.as_tensor(canon, dtype=self.dtype, device=self.device)
+        return tensor, torch.as_tensor(k, device=self.device), single
+
+    def predict(self, history: ArrayLike, horizon: int,
+                delta: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """(B, H, 66) exp-map history -> (B, horizon, 66) exp-map prediction."""
+        if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f'horizon must be a positive integer, got {horizon!r}')
+        horizon = int(horizon)
+        tensor, k, single = self._prepare(history)
+        if delta is not None:
+            delta = torch.as_tensor(delta)
+            if single and delta.dim() == 2:
+                delta = delta[None]
+            expected = (tensor.shape[0], horizon, STATE_DIM)
+            if tuple(delta.shape) != expected:
+                raise ValueError(f'delta must have shape {expected}, got {tuple(delta.shape)}')
+            delta = delta.to(device=self.device, dtype=self.dtype)
+        grad = delta is not None and delta.requires_grad
+        if grad:
+            out = self.network.predict(tensor, horizon, delta)
+        else:
+            with torch.inference_mode():
+                out = self.network.predict(tensor, horizon, delta)
+        out = apply_branch(out, k)
+        return out[0] if single else out
+
+    def predict_urdf(self, history_urdf: np.ndarray, horizon: int) -> np.ndarray:
+        """(B, H, 66) URDF joint values -> (B, horizon, 66) URDF joint values (δ = 0)."""
+        history_urdf = np.asarray(history_urdf, dtype=np.float64)
+        if history_urdf.ndim not in (2, 3) or history_urdf.shape[-1] != STATE_DIM:
+            raise ValueError(f'history must be (B, H, {STATE_DIM}) URDF states, '
+                             f'got shape {history_urdf.shape}')
+        expmap = state_layout.urdf_to_expmap(history_urdf, time_axis=history_urdf.ndim - 2)
+        future = self.predict(expmap, horizon).cpu().to(torch.float64).numpy()
+        return state_layout.expmap_to_urdf(future)
