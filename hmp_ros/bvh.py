@@ -126,9 +126,10 @@ def _parse(path: str, text: str) -> BvhClip:
 
     def expect(word: str):
         nonlocal pos
-        if pos >= len(tokens) or tokens[pos] != word:
-            found = tokens[pos] if pos < len(tokens) else 'end of file'
-            raise BvhError(f'{path}: malformed BVH: expected {word!r}, found {found!r}')
+        if pos >= len(tokens):
+            raise BvhError(f'{path}: truncated BVH: the file ends where {word!r} was expected')
+        if tokens[pos] != word:
+            raise BvhError(f'{path}: malformed BVH: expected {word!r}, found {tokens[pos]!r}')
         pos += 1
 
     while pos < len(tokens) and tokens[pos] != 'MOTION':

@@ -1,0 +1,99 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros import rotations as rot
+
+RNG = np.random.default_rng(7)
+
+
+def random_matrices(n):
+    q = RNG.normal(size=(n, 4))
+    return rot.quat_to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))
+
+
+def assert_same_rotation(a, b, atol=1e-9):
+    np.testing.assert_allclose(a, b, atol=atol)
+    np.testing.assert_allclose(a @ np.swapaxes(a, -1, -2), np.broadcast_to(np.eye(3), a.shape),
+                               atol=atol)
+
+
+def test_matrices_are_rotations():
+    m = rot.euler_xyz_to_matrix(RNG.uniform(-4, 4, (50, 3)))
+    np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-12)
+
+
+def test_euler_chain_is_x_then_y_then_z():
+    a, b, c = 0.3, -0.7, 1.1
+    expected = (rot.expmap_to_matrix(np.array([a, 0, 0])) @ rot.expmap_to_matrix(np.array([0, b, 0]))
+                @ rot.expmap_to_matrix(np.array([0, 0, c])))
+    np.testing.assert_allclose(rot.euler_xyz_to_matrix(np.array([a, b, c])), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize('to_repr, from_repr', [
+    (rot.matrix_to_euler_xyz, rot.euler_xyz_to_matrix),
+    (rot.matrix_to_expmap, rot.expmap_to_matrix),
+    (rot.matrix_to_quat, rot.quat_to_matrix),
+])
+def test_round_trips_through_each_representation(to_repr, from_repr):
+    m = random_matrices(500)
+    assert_same_rotation(from_repr(to_repr(m)), m)
+
+
+def test_expmap_quat_round_trip_keeps_angle_in_range():
+    e = RNG.normal(size=(300, 3))
+    e *= (RNG.uniform(0, math.pi, 300) / np.linalg.norm(e, axis=1))[:, None]
+    np.testing.assert_allclose(rot.quat_to_expmap(rot.expmap_to_quat(e)), e, atol=1e-9)
+
+
+def test_zero_rotation_everywhere():
+    zero = np.zeros(3)
+    np.testing.assert_allclose(rot.expmap_to_matrix(zero), np.eye(3))
+    np.testing.assert_allclose(rot.expmap_to_quat(zero), [1, 0, 0, 0])
+    np.testing.assert_allclose(rot.matrix_to_expmap(np.eye(3)), zero, atol=1e-12)
+    np.testing.assert_allclose(rot.matrix_to_euler_xyz(np.eye(3)), zero, atol=1e-12)
+
+
+def test_zero_rotation_has_finite_gradients():
+    e = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    (rot.expmap_to_quat(e).sum() + rot.expmap_to_matrix(e).sum()).backward()
+    assert torch.isfinite(e.grad).all()
+    # d(quat xyz)/d(expmap) is I/2 at zero.
+    j = torch.autograd.functional.jacobian(lambda x: rot.expmap_to_quat(x)[1:], torch.zeros(3, dtype=torch.float64))
+    np.testing.assert_allclose(j.numpy(), 0.5 * np.eye(3), atol=1e-12)
+
+
+@pytest.mark.parametrize('angle', [math.pi - 1e-7, math.pi, math.pi - 1e-3])
+def test_angles_near_pi(angle):
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    m = rot.expmap_to_matrix(axis * angle)
+    back = rot.matrix_to_expmap(m)
+    assert_same_rotation(rot.expmap_to_matrix(back), m)
+    assert np.linalg.norm(back) == pytest.approx(angle, abs=1e-6)
+
+
+@pytest.mark.parametrize('b', [math.pi / 2, -math.pi / 2, math.pi / 2 - 1e-9])
+def test_gimbal_lock_of_euler_chain(b):
+    m = rot.euler_xyz_to_matrix(np.array([0.4, b, -0.9]))
+    angles = rot.matrix_to_euler_xyz(m)
+    assert np.isfinite(angles).all()
+    assert_same_rotation(rot.euler_xyz_to_matrix(angles), m, atol=1e-7)
+
+
+def test_unwrap_makes_sequences_continuous():
+    # A rotation about a fixed axis through +-pi: the canonical exp-map jumps.
+    axis = np.array([0.0, 0.6, 0.8])
+    angles = np.linspace(2.5, 4.0, 40)
+    canonical = rot.matrix_to_expmap(rot.expmap_to_matrix(axis[None] * angles[:, None]))
+    assert np.abs(np.diff(canonical, axis=0)).max() > 1.0
+    unwrapped = rot.unwrap_expmap(canonical)
+    assert np.abs(np.diff(unwrapped, axis=0)).max() < 0.05
+    assert_same_rotation(rot.expmap_to_matrix(unwrapped), rot.expmap_to_matrix(canonical))
+
+
+def test_tensors_keep_batch_shape_and_dtype():
+    e = torch.randn(4, 5, 3, dtype=torch.float32)
+    assert rot.expmap_to_matrix(e).shape == (4, 5, 3, 3)
+    assert rot.expmap_to_quat(e).dtype == torch.float32
