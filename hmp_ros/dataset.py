@@ -73,7 +73,7 @@ def content_of(name: str) -> str:
     match = _NAME_PATTERN.match(name)
     if match:
         return match.group('content')
-    if name.startswith('synth'):
+    if 'synth' in name:
         return 'synthetic'
     return 'unknown'
 

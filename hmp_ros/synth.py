@@ -95,7 +95,9 @@ def synthesize(seconds: float = 20.0, seed: int = 0, rate: float = 30.0,
     for side, sign in (('l', 1.0), ('r', -1.0)):
         leg = np.sin(phase + (0.0 if side == 'l' else math.pi))
         put(f'{side}HipRotX', -swing * leg)
-        put(f'{side}KneeRotX', swing * 1.4 * np.clip(-np.cos(phase + (0.0 if side == 'l' else math.pi)), 0, None))
+        # Knee bends in the swing phase; squared so the motion stays smooth.
+        bend = 0.5 - 0.5 * np.cos(phase + (0.0 if side == 'l' else math.pi) + math.pi)
+        put(f'{side}KneeRotX', 1.2 * swing * bend ** 2)
         put(f'{side}AnkleRotX', 0.3 * swing * leg)
         elevation, spread, elbow = reach[side].T
         arm_swing = 0.6 * swing * leg
