@@ -1,0 +1,132 @@
+"""The network's δ wiring, its gradient and its training pass."""
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros.model.network import MotionNetwork, NetworkConfig
+
+
+def history_tensor(make_windows, n=3, frames=30, seed=0):
+    return torch.from_numpy(make_windows(n, frames, seed)).double()
+
+
+@pytest.mark.parametrize('skip', [False, True])
+def test_zero_delta_is_the_plain_prediction(tiny_network, make_windows, skip):
+    net = tiny_network(velocity_skip=skip)
+    history = history_tensor(make_windows)
+    plain = net.predict(history, 12)
+    zero = net.predict(history, 12, torch.zeros(3, 12, 66, dtype=torch.float64))
+    assert plain.shape == (3, 12, 66)
+    assert torch.equal(plain, zero)
+
+
+@pytest.mark.parametrize('k', [0, 4, 11])
+def test_delta_k_changes_step_k_and_later_only(tiny_network, make_windows, k):
+    net = tiny_network()
+    history = history_tensor(make_windows)
+    horizon = 12
+    plain = net.predict(history, horizon)
+    delta = torch.zeros(3, horizon, 66, dtype=torch.float64)
+    delta[:, k, 10] = 0.05  # one joint angle of step k
+    moved = net.predict(history, horizon, delta)
+    assert torch.equal(moved[:, :k], plain[:, :k])
+    # step k moves by exactly δ_k (the residual connection) ...
+    assert torch.allclose(moved[:, k] - plain[:, k], delta[:, k], atol=1e-12)
+    # ... and every later step differs in more than that one value, through
+    # the fed-back input.
+    for later in range(k + 1, horizon):
+        change = (moved[:, later] - plain[:, later]).abs()
+        change[:, 10] = 0
+        assert (change.amax(dim=-1) > 1e-8).all()
+
+
+def test_delta_is_velocity_input_of_the_next_step(tiny_network, make_windows):
+    """ŝ_k = ŝ_{k-1} + v̂_k + δ_k and the next input carries v̂_k + δ_k."""
+    net = tiny_network()
+    history = history_tensor(make_windows)
+    delta = torch.randn(3, 5, 66, dtype=torch.float64) * 0.01
+    out = net.predict(history, 5, delta)
+    # Replay step by step with the public pieces.
+    velocities, hidden = net.encode(history)
+    state, v = history[:, -1], velocities[:, -1]
+    for k in range(5):
+        fed = v + delta[:, k]
+        state = state + fed
+        assert torch.allclose(out[:, k], state, atol=1e-12)
+        o, hidden = net.gru(net._inputs(state, fed)[:, None], hidden)
+        v = net._velocity(o[:, 0], fed)
+
+
+def test_gradient_wrt_delta_matches_finite_differences(tiny_network, make_windows):
+    net = tiny_network(hidden=12, layers=2)
+    history = history_tensor(make_windows, n=2)
+    horizon = 6
+    weights = torch.randn(2, horizon, 66, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
+
+    def objective(delta):
+        return (net.predict(history, horizon, delta) ** 2 * weights).sum()
+
+    delta = (torch.randn(2, horizon, 66, dtype=torch.float64) * 0.01).requires_grad_(True)
+    objective(delta).backward()
+    grad = delta.grad.clone()
+    assert torch.isfinite(grad).all() and grad.abs().max() > 0
+    rng = np.random.default_rng(0)
+    eps = 1e-6
+    for _ in range(25):
+        b, t, d = rng.integers(2), rng.integers(horizon), rng.integers(66)
+        plus, minus = delta.detach().clone(), delta.detach().clone()
+        plus[b, t, d] += eps
+        minus[b, t, d] -= eps
+        numeric = (objective(plus) - objective(minus)).item() / (2 * eps)
+        assert numeric == pytest.approx(grad[b, t, d].item(), rel=1e-5, abs=1e-7)
+
+
+def test_gradient_wrt_delta_is_causal(tiny_network, make_windows):
+    """d ŝ_j / d δ_k = 0 for k > j."""
+    net = tiny_network()
+    history = history_tensor(make_windows, n=1)
+    delta = torch.zeros(1, 8, 66, dtype=torch.float64, requires_grad=True)
+    out = net.predict(history, 8, delta)
+    out[:, 3].sum().backward()
+    assert (delta.grad[:, 4:] == 0).all()
+    assert (delta.grad[:, :4].abs().sum(-1) > 0).all()
+
+
+def test_training_pass_reconstructs_then_predicts(tiny_network, make_windows):
+    net = tiny_network()
+    window = torch.from_numpy(make_windows(2, 20)).double()
+    est = net(window, observed=8)
+    assert est.shape == (2, 18, 66)
+    # The prediction part equals predict() on the observed frames.
+    assert torch.allclose(est[:, 6:], net.predict(window[:, :8], 12), atol=1e-12)
+    # The reconstruction is teacher-forced: frame t+1 = frame t + v̂ (never
+    # its own earlier estimate), so changing an observed frame only changes
+    # reconstructions from there on.
+    changed = window.clone()
+    changed[:, 5, 20] += 0.1
+    est2 = net(changed, observed=8)
+    assert torch.equal(est2[:, :3], est[:, :3])  # frames 2, 3, 4
+    assert not torch.equal(est2[:, 3:6], est[:, 3:6])
+
+
+def test_base_position_is_never_an_input(tiny_network, make_windows):
+    """Moving the whole motion in the world changes nothing but the base position."""
+    net = tiny_network()
+    history = history_tensor(make_windows)
+    shifted = history.clone()
+    shifted[..., :3] += torch.tensor([5.0, -3.0, 0.2], dtype=torch.float64)
+    a, b = net.predict(history, 10), net.predict(shifted, 10)
+    assert torch.allclose(b[..., 3:], a[..., 3:], atol=1e-10)
+    assert torch.allclose(b[..., :3] - a[..., :3],
+                          torch.tensor([5.0, -3.0, 0.2], dtype=torch.float64).expand(3, 10, 3),
+                          atol=1e-10)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError):
+        NetworkConfig(hidden=0)
+    with pytest.raises(ValueError):
+        NetworkConfig(layers=2.5)
+    with pytest.raises(ValueError):
+        MotionNetwork(NetworkConfig(8, 1)).predict(torch.zeros(1, 1, 66), 3)
