@@ -251,8 +251,9 @@ def window_starts(length: int, window: int, stride: int) -> List[int]:
 
 
 def make_windows(motions: Sequence[Motion], observed: int = 30, predicted: int = 30,
-                 stride: int = 5, pad: bool = False, return_index: bool = False):
-    """Exp-map windows (W, observed + predicted, 66) float32.
+                 stride: int = 5, pad: bool = False, return_index: bool = False,
+                 dtype=np.float32):
+    """Exp-map windows (W, observed + predicted, 66), float32 by default.
 
     ``pad`` holds the first frame of clips shorter than a window (the person
     standing still before the clip starts). With ``return_index`` also the
@@ -269,9 +270,9 @@ def make_windows(motions: Sequence[Motion], observed: int = 30, predicted: int =
             windows.append(seq[start:start + size])
             index.append((i, start))
     if not windows:
-        out = np.zeros((0, size, 66), dtype=np.float32)
+        out = np.zeros((0, size, 66), dtype=dtype)
     else:
-        out = np.stack(windows).astype(np.float32)
+        out = np.stack(windows).astype(dtype)
     if return_index:
         return out, np.asarray(index, dtype=np.int64).reshape(-1, 2)
     return out

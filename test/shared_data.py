@@ -7,6 +7,7 @@ skipped, unless ``HMP_REQUIRE_SHARED_DATA=1`` (set by CI), where they fail.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import tarfile
@@ -31,9 +32,10 @@ def require_shared_data() -> Path:
     return SHARED_DATA
 
 
-def archive_members(content: str) -> List[str]:
+@functools.lru_cache(maxsize=None)
+def archive_members(content: str) -> tuple:
     with tarfile.open(require_shared_data() / f'{content}.tar.xz') as tar:
-        return sorted(n for n in tar.getnames() if n.endswith('.bvh'))
+        return tuple(sorted(n for n in tar.getnames() if n.endswith('.bvh')))
 
 
 def extract(content: str, names: List[str], target: Path) -> List[Path]:

@@ -36,10 +36,10 @@ def run_forecast(motions: Sequence[Motion], methods: Mapping[str, Forecaster],
     frames = horizon_frames(horizons_ms, rate)
     if frames.max() > predicted:
         raise ValueError(f'horizon {max(horizons_ms)} ms needs {frames.max()} predicted frames')
-    windows, index = make_windows(motions, observed, predicted, stride, return_index=True)
+    windows, index = make_windows(motions, observed, predicted, stride, return_index=True,
+                                  dtype=np.float64)
     if len(windows) == 0:
         raise ValueError(f'no clip is long enough for {observed} + {predicted} frames')
-    windows = windows.astype(np.float64)
     past, future = windows[:, :observed], windows[:, observed:]
     truth = key_points_of(motions, index[:, 0], future)
     results: Dict[str, Dict[str, List[float]]] = {}
