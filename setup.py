@@ -14,7 +14,7 @@ PACKAGE = 'hmp_ros'
 HERE = Path(__file__).resolve().parent
 # Installed into share/hmp_ros/<folder>/..., subfolders kept (bags may be
 # rosbag2 directories).
-DATA_FOLDERS = ('config', 'launch', 'bags')
+DATA_FOLDERS = ('config', 'launch', 'bags', 'models')
 
 
 def data_tree(folder):

@@ -60,3 +60,8 @@ def config_path(name: str) -> Path:
 def bags_path(name: str) -> Path:
     """Path of ``bags/<name>`` (a bag file or rosbag2 directory)."""
     return _find('bags', name)
+
+
+def models_path(name: str) -> Path:
+    """Path of ``models/<name>`` (a shipped checkpoint)."""
+    return _find('models', name)

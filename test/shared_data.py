@@ -2,7 +2,7 @@
 
 Clips are extracted from the archives into a temporary directory, never
 into the work tree. Without the shared data the tests that need it are
-skipped, unless ``HMP_REQUIRE_SHARED_DATA=1`` (set by CI), where they fail.
+skipped, unless ``HMP_REQUIRE_SHARED_DATA=1`` or ``CI=true``, where they fail.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ CONTENTS = ('walk', 'walk-turn-left', 'walk-turn-right', 'raise-up-right-hand',
 def require_shared_data() -> Path:
     if not (SHARED_DATA / 'walk.tar.xz').exists():
         message = f'shared motion data not found at {SHARED_DATA}'
-        if os.environ.get('HMP_REQUIRE_SHARED_DATA') == '1':
+        if os.environ.get('HMP_REQUIRE_SHARED_DATA') == '1' or os.environ.get('CI') == 'true':
             pytest.fail(message)
         pytest.skip(message)
     return SHARED_DATA

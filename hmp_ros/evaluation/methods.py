@@ -15,17 +15,13 @@ DEFAULT_MODEL = 'hmp_default.safetensors'
 
 
 def default_model_path() -> Optional[Path]:
-    """The shipped checkpoint, from the source tree or an installed share dir."""
-    here = Path(__file__).resolve()
-    candidates = [here.parents[2] / 'models' / DEFAULT_MODEL]
+    """The shipped checkpoint (source tree or installed share dir), if any."""
+    from ..resources import models_path
+
     try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory('hmp_ros')) / 'models' / DEFAULT_MODEL)
-    except Exception:  # noqa: BLE001 - no ament index outside a ROS install
-        pass
-    import sys
-    candidates.append(Path(sys.prefix) / 'share' / 'hmp_ros' / 'models' / DEFAULT_MODEL)
-    return next((c for c in candidates if c.exists()), None)
+        return models_path(DEFAULT_MODEL)
+    except FileNotFoundError:
+        return None
 
 
 def network_forecaster(checkpoint: Path, batch: int = 256, device: str = 'cpu') -> Forecaster:
