@@ -25,6 +25,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help='which files of the data are scored (default: test)')
     parser.add_argument('--stride', type=int, default=10,
                         help='frames between forecast windows (default 10)')
+    parser.add_argument('--max-windows', type=int, default=None,
+                        help='score at most this many windows, spread over the files '
+                             '(optimising experiments; default: all)')
     parser.add_argument('--cache-dir', type=Path, default=None,
                         help='where converted data and archives are cached')
     parser.add_argument('--config', type=Path, default=None,

@@ -25,16 +25,23 @@ def key_point_distances(predicted: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.linalg.norm(predicted - truth, axis=-1)
 
 
-def horizon_errors(distances: np.ndarray, frames: np.ndarray, wrist: str = 'rWrist'
-                   ) -> Dict[str, list]:
+def horizon_errors(distances: np.ndarray, frames: np.ndarray, wrist='rWrist',
+                   rows=('body', 'wrist')) -> Dict[str, list]:
     """Body (sum over the 9 key joints of the mean distance) and wrist rows.
 
     ``distances`` is (W, T, 9) over predicted frames; ``frames`` 1-based.
+    ``wrist`` names the goal-directed wrist, or is an array giving its key
+    point index per window (reaching with either hand).
     """
     if distances.shape[1] < frames.max():
         raise ValueError(f'prediction of {distances.shape[1]} frames is shorter than '
                          f'the horizon of {frames.max()} frames')
     at = distances[:, frames - 1]                    # (W, H, 9)
-    mean = at.mean(axis=0)                           # (H, 9)
-    return {'body': mean.sum(axis=-1).tolist(),
-            'wrist': mean[:, KEY_POINT_INDEX[wrist]].tolist()}
+    out = {}
+    if 'body' in rows:
+        out['body'] = at.mean(axis=0).sum(axis=-1).tolist()
+    if 'wrist' in rows:
+        index = (np.full(len(at), KEY_POINT_INDEX[wrist]) if isinstance(wrist, str)
+                 else np.asarray(wrist))
+        out['wrist'] = at[np.arange(len(at)), :, index].mean(axis=0).tolist()
+    return out
