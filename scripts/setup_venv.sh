@@ -111,7 +111,19 @@ else
 fi
 
 # Fail here, not in the first test, if the environment cannot run the nodes.
-"$VPY" -c 'import rclpy, sensor_msgs.msg, rosbags, torch, pinocchio, hmp_ros' \
-    || die "the new .venv cannot import rclpy/sensor_msgs/rosbags/torch/pinocchio/hmp_ros"
+MISSING="$("$VPY" - <<'PY'
+import importlib
+for name in ('rclpy', 'sensor_msgs.msg', 'rosbags', 'torch', 'pinocchio', 'hmp_ros'):
+    try:
+        importlib.import_module(name)
+    except Exception as err:  # report every missing piece at once
+        print(f'{name} ({type(err).__name__}: {err})')
+PY
+)"
+if [[ -n "$MISSING" ]]; then
+    HINT=""
+    [[ "$MODE" == system-ros-* ]] && HINT=" (with a system ROS, install e.g. ros-${ROS_DISTRO}-pinocchio and source its setup.bash)"
+    die "the new .venv cannot import:"$'\n'"$MISSING"$'\n'"$HINT"
+fi
 echo "$KEY" >"$STAMP"
 say ".venv ready: $("$VPY" --version) ($MODE); run things with .venv/bin/python or .venv/bin/hmp"
