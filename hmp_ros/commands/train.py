@@ -70,8 +70,9 @@ def run(args: argparse.Namespace) -> int:
 
     from .. import dataset
     from ..model import distributed
-    from ..model.checkpoint import CheckpointError
-    from ..model.training import TrainConfig, prepare_windows, split_validation, train
+    from ..model.checkpoint import CheckpointError, load_checkpoint
+    from ..model.training import (TrainConfig, last_checkpoint_path, prepare_windows,
+                                  split_validation, train)
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -89,6 +90,10 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f'invalid stride: {args.stride}')
         if args.out.suffix not in ('.safetensors', '.pt', '.pth'):
             raise ValueError(f'--out must end in .safetensors (or .pt), got {args.out}')
+        if args.resume is not None:  # fail before loading any data
+            if load_checkpoint(args.resume).resume is None:
+                raise ValueError(f'{args.resume}: not a resumable checkpoint (use the '
+                                 f'{last_checkpoint_path(args.out).name} file written next to --out)')
         ctx = distributed.setup(args.device)
     except ValueError as exc:
         raise CommandError(str(exc)) from None

@@ -128,6 +128,9 @@ def _atomic_write(path: Path, write) -> None:
     os.close(fd)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a checkpoint is no secret
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

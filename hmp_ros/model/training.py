@@ -229,8 +229,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
     if config.resume is not None:
         ckpt = load_checkpoint(config.resume)
         if ckpt.resume is None or ckpt.optimizer_state is None:
-            raise ValueError(f'{config.resume}: not a resumable checkpoint '
-                             f'(use the {last_checkpoint_path(Path("X")).name.replace("X", "<out>")} file)')
+            raise ValueError(f'{config.resume}: not a resumable checkpoint (use the '
+                             f'{last_checkpoint_path(config.out).name} file written next to --out)')
         if (ckpt.spec.observed, ckpt.spec.predicted) != (config.observed, config.predicted):
             raise ValueError(f'{config.resume}: trained on {ckpt.spec.observed}+'
                              f'{ckpt.spec.predicted} frames, asked for {config.observed}+'

@@ -1,0 +1,106 @@
+"""MotionPredictor: shapes, batching, errors, branches, URDF convenience, speed."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros import state as state_layout
+from hmp_ros.model.checkpoint import ModelSpec
+from hmp_ros.model.continuity import canonical_windows
+from hmp_ros.model.predictor import MotionPredictor
+
+
+@pytest.fixture
+def predictor(tiny_network):
+    net = tiny_network()
+    spec = ModelSpec(net.config, net.normalization, observed=30, predicted=30)
+    return MotionPredictor(net, spec, dtype=torch.float64)
+
+
+def test_shapes_long_horizon_and_batch_of_people(predictor, make_windows):
+    history = make_windows(3, 45)
+    out = predictor.predict(history, 75)  # beyond the training horizon
+    assert out.shape == (3, 75, 66) and torch.isfinite(out).all()
+    # Batched = one by one: several people do not influence each other.
+    for b in range(3):
+        single = predictor.predict(history[b:b + 1], 75)
+        assert torch.allclose(single[0], out[b], atol=1e-10)
+    # A 2-D history is one person.
+    assert torch.allclose(predictor.predict(history[1], 75), out[1], atol=1e-10)
+    # Only the last `observed` frames are read.
+    assert torch.allclose(predictor.predict(history[:, -30:], 75), out, atol=1e-10)
+    assert torch.allclose(predictor.predict(torch.from_numpy(history), 75), out)
+
+
+def test_clear_errors(predictor, make_windows):
+    with pytest.raises(ValueError, match='at least 30'):
+        predictor.predict(make_windows(2, 29), 10)
+    with pytest.raises(ValueError, match='66'):
+        predictor.predict(np.zeros((2, 30, 65)), 10)
+    with pytest.raises(ValueError, match='horizon'):
+        predictor.predict(make_windows(1, 30), 0)
+    with pytest.raises(ValueError, match='delta'):
+        predictor.predict(make_windows(2, 30), 10, torch.zeros(2, 9, 66))
+    bad = make_windows(1, 30)
+    bad[0, 3, 7] = np.nan
+    with pytest.raises(ValueError, match='non-finite'):
+        predictor.predict(bad, 5)
+
+
+def test_gradients_flow_to_delta_only(predictor, make_windows):
+    history = torch.from_numpy(make_windows(2, 30)).double().requires_grad_(True)
+    delta = torch.zeros(2, 10, 66, dtype=torch.float64, requires_grad=True)
+    out = predictor.predict(history, 10, delta)
+    assert out.requires_grad
+    out[:, -1, :3].sum().backward()
+    assert delta.grad is not None and delta.grad.abs().sum() > 0
+    assert all(p.grad is None for p in predictor.network.parameters())
+    # Without a δ that needs grad the result is a plain inference tensor.
+    assert not predictor.predict(history, 10).requires_grad
+
+
+def test_history_on_another_exp_map_branch(predictor, make_windows):
+    """The same motion written on another branch gets the same prediction, on its branch."""
+    history = make_windows(2, 30, seed=4).astype(np.float64)
+    canon = canonical_windows(history)
+    other = canon.copy()
+    rot = other[..., 3:].reshape(2, 30, 21, 3)
+    rot[:, :, 0] += 2 * math.pi * rot[:, :, 0] / np.linalg.norm(rot[:, :, 0], axis=-1, keepdims=True)
+    other[..., 3:] = rot.reshape(2, 30, 63)
+    a = predictor.predict(canon, 20)
+    b = predictor.predict(other, 20)
+    assert torch.allclose(a[..., :3], b[..., :3], atol=1e-9)
+    # the same rotations ...
+    qa = state_layout.rotation_matrices(a)[1]
+    qb = state_layout.rotation_matrices(b)[1]
+    assert torch.allclose(qa, qb, atol=1e-9)
+    # ... continuing the caller's exp-maps without a jump
+    jump = (b[:, 0, 3:6] - torch.from_numpy(other[:, -1, 3:6])).norm(dim=-1)
+    assert (jump < 0.5).all()
+
+
+def test_predict_urdf(predictor, make_windows):
+    expmap = canonical_windows(make_windows(2, 30).astype(np.float64))
+    urdf = state_layout.expmap_to_urdf(expmap)
+    out = predictor.predict_urdf(urdf, 15)
+    assert isinstance(out, np.ndarray) and out.shape == (2, 15, 66)
+    expected = state_layout.expmap_to_urdf(predictor.predict(expmap, 15).numpy())
+    np.testing.assert_allclose(out, expected, atol=1e-6)
+
+
+def test_default_size_predicts_in_real_time_on_cpu(make_windows):
+    """3 x 256: one person, 1 s ahead at 30 Hz, well below a frame period x 10."""
+    from hmp_ros.model.network import MotionNetwork, NetworkConfig
+    from hmp_ros.model.normalization import Normalization
+    net = MotionNetwork(NetworkConfig(256, 3), Normalization.identity())
+    predictor = MotionPredictor(net, ModelSpec(net.config, net.normalization))
+    history = make_windows(1, 30)
+    predictor.predict(history, 30)
+    start = time.perf_counter()
+    for _ in range(5):
+        predictor.predict(history, 30)
+    per_call = (time.perf_counter() - start) / 5
+    assert per_call < 0.3, per_call
