@@ -1,0 +1,65 @@
+# Motion optimisation settings (hmp_ros.optim.config.OptimizationConfig).
+#
+# Total cost of the seed paper, c(delta, x) = sum_i lambda_i c_i:
+#   human:  lambda_1 c_c + lambda_2 c_g + lambda_3 c_o
+#   robot:  lambda_4 c_Rg + lambda_5 c_Ro + lambda_6 c_smooth
+#   joint:  lambda_7 c_j
+# Units: delta is added to the network's per-frame velocity (metres or
+# radians per frame at 30 Hz) and acts on every later step, so a small delta
+# moves the prediction a lot; goals are squared metres. The weights below
+# were chosen on the constant-velocity rollout (hmp_ros.optim.rollouts):
+# they reach goals to well under 1 cm, keep the key points out of the
+# obstacle, and give a collision-free crossing with a small detour.
+weights:
+  control: 1000.0          # lambda_1: ||delta||^2, keeps the prediction near the network's
+  goal: 1000.0             # lambda_2: ||key point at T - goal||^2 (hand or pelvis)
+  obstacle: 1.0            # lambda_3: sum_t exp(-alpha SDF(p_t)) |p_t - p_{t-1}| over the 9 key points
+  robot_goal: 1000.0       # lambda_4: ||robot frame at T - goal||^2
+  robot_obstacle: 1.0      # lambda_5: as lambda_3 for the robot frame, SDF minus its body radius
+  robot_smoothness: 1.0    # lambda_6: (x - x_now)^T K (x - x_now) per robot coordinate
+  human_robot: 1.0e+5      # lambda_7: c_j (form below); 0 turns the joint objective off
+
+# Sharpness of the obstacle potential exp(-alpha SDF), 1/m: at 5 cm from a
+# surface the potential is exp(-1). Keep alpha * (deepest penetration) below
+# ~80: exp overflows float32 near 88 and the guard then falls back.
+alpha: 20.0
+
+# Robot smoothness matrix K: 'paper' is K exactly as printed in the seed
+# (banded 6, -4, 1 with a last diagonal entry of 1); it is indefinite (min
+# eigenvalue ~ -1.42), so x^T K x is unbounded below on its own. 'free_end'
+# is the sum of squared accelerations D^T D (positive semi-definite; it
+# differs from the printed K only in its last two rows). Both are applied to
+# x - x_now, i.e. the robot starts at rest where it is.
+smoothness: free_end
+
+# Metres from any human key point to the robot body surface below which a
+# crossing counts as a collision (plan_crossing's "collision").
+safety_distance: 0.2
+
+human_robot:
+  # 'paper': sum_t exp(-alpha |p_t - x_t|) Delta_H Delta_R, the seed's term.
+  #   With the product of arc lengths a standing agent costs nothing however
+  #   close, and the optimiser lowers it by slowing an agent or by large
+  #   detours; on the crossing it either still collides (moderate lambda_7)
+  #   or sends the human on a loop of metres (large lambda_7).
+  # 'margin': sum_t max(0, m - |p_t - x_t|)^2 with m = robot radius +
+  #   safety_distance + buffer: zero when clear, whatever the speeds. The
+  #   crossing experiment uses this one.
+  form: margin
+  alpha: 5.0      # 1/m, for the 'paper' form
+  planar: true    # distances in x-y (a mobile base beside a walking human)
+  buffer: 0.15    # m beyond safety_distance where the 'margin' form starts
+
+solver:
+  max_iterations: 100       # L-BFGS iterations
+  max_evaluations: null     # cost+gradient evaluations (each one rollout); null = 2.5 x iterations
+  wall_time: null           # seconds per solve; null = unlimited (set it in the online node)
+  history_size: 20          # L-BFGS memory
+  line_search: strong_wolfe # or null for fixed steps of lr
+  lr: 1.0
+  tolerance_grad: 1.0e-7
+  tolerance_change: 1.0e-9
+
+# Steps the previous cycle's solution is shifted by to warm-start the next
+# (one prediction cycle per frame).
+warm_start_shift: 1

@@ -1,0 +1,163 @@
+"""Optimisation settings: the lambda weights, alpha, solver budgets, safety distance.
+
+Read from ``config/optimization.yaml`` (documented there). Every key has a
+default here; unknown keys and bad values are errors that name the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+import yaml
+
+from .costs import HUMAN_ROBOT_FORMS, SMOOTHNESS_VARIANTS
+
+
+class ConfigError(ValueError):
+    """An optimisation configuration that cannot be used."""
+
+
+@dataclass(frozen=True)
+class Weights:
+    """The paper's lambda_1..lambda_7."""
+
+    control: float = 1000.0         # lambda_1  c_c = ||delta||^2
+    goal: float = 1000.0            # lambda_2  c_g
+    obstacle: float = 1.0           # lambda_3  c_o
+    robot_goal: float = 1000.0      # lambda_4  c_Rg
+    robot_obstacle: float = 1.0     # lambda_5  c_Ro
+    robot_smoothness: float = 1.0   # lambda_6  c_smooth
+    human_robot: float = 1.0e5      # lambda_7  c_j
+
+
+@dataclass(frozen=True)
+class HumanRobotConfig:
+    form: str = 'margin'   # 'paper' or 'margin' (see costs.human_robot_cost)
+    alpha: float = 5.0     # 1/m, for form 'paper'
+    planar: bool = True    # distances in x-y only (a mobile base and a walking human)
+    buffer: float = 0.15   # m: the margin form acts below safety_distance + buffer
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    max_iterations: int = 100
+    max_evaluations: Optional[int] = None   # default 2.5 x max_iterations
+    wall_time: Optional[float] = None       # seconds; None = no limit
+    history_size: int = 20
+    line_search: Optional[str] = 'strong_wolfe'   # or None (fixed step lr)
+    lr: float = 1.0
+    tolerance_grad: float = 1e-7
+    tolerance_change: float = 1e-9
+
+
+@dataclass(frozen=True)
+class OptimizationConfig:
+    weights: Weights = field(default_factory=Weights)
+    alpha: float = 20.0                 # 1/m, obstacle potential exp(-alpha SDF)
+    smoothness: str = 'free_end'        # robot K: 'paper' or 'free_end'
+    safety_distance: float = 0.2        # m, human key point to robot body surface
+    human_robot: HumanRobotConfig = field(default_factory=HumanRobotConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    warm_start_shift: int = 1           # steps the previous solution is shifted by
+
+    @classmethod
+    def from_dict(cls, data: Optional[Mapping[str, Any]], source: str = 'optimization config'
+                  ) -> 'OptimizationConfig':
+        return _build(cls, data or {}, source)
+
+    @classmethod
+    def from_yaml(cls, path: Union[str, Path]) -> 'OptimizationConfig':
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f'cannot read {path}: {exc}') from exc
+        except yaml.YAMLError as exc:
+            raise ConfigError(f'{path}: not valid YAML: {exc}') from exc
+        return cls.from_dict(data, str(path))
+
+    @classmethod
+    def default(cls) -> 'OptimizationConfig':
+        """The package's ``config/optimization.yaml`` (built-in defaults if absent)."""
+        try:
+            from hmp_ros.resources import config_path
+            return cls.from_yaml(config_path('optimization.yaml'))
+        except FileNotFoundError:
+            return cls()
+
+    def replace(self, **changes) -> 'OptimizationConfig':
+        return dataclasses.replace(self, **changes)
+
+    def with_weights(self, **weights: float) -> 'OptimizationConfig':
+        return dataclasses.replace(self, weights=dataclasses.replace(self.weights, **weights))
+
+    def with_solver(self, **solver) -> 'OptimizationConfig':
+        return dataclasses.replace(self, solver=dataclasses.replace(self.solver, **solver))
+
+
+def _build(cls, data: Mapping[str, Any], where: str):
+    if not isinstance(data, Mapping):
+        raise ConfigError(f'{where}: expected a mapping, got {type(data).__name__}')
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f'{where}: unknown keys {unknown} (known: {sorted(fields)})')
+    values = {}
+    for name, value in data.items():
+        key = f'{where}: {name}'
+        nested = {'weights': Weights, 'human_robot': HumanRobotConfig, 'solver': SolverConfig}
+        if cls is OptimizationConfig and name in nested:
+            values[name] = _build(nested[name], value or {}, key)
+        else:
+            values[name] = _check(cls, name, value, key)
+    return cls(**values)
+
+
+def _number(value, key, positive=False, nonnegative=False, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{key} must be a number, got {value!r}')
+    if not math.isfinite(value):
+        raise ConfigError(f'{key} must be finite, got {value!r}')
+    if integer and int(value) != value:
+        raise ConfigError(f'{key} must be an integer, got {value!r}')
+    if positive and value <= 0:
+        raise ConfigError(f'{key} must be positive, got {value!r}')
+    if nonnegative and value < 0:
+        raise ConfigError(f'{key} must not be negative, got {value!r}')
+    return int(value) if integer else float(value)
+
+
+def _check(cls, name, value, key):
+    if cls is Weights:
+        return _number(value, key, nonnegative=True)
+    if cls is HumanRobotConfig:
+        if name == 'form':
+            if value not in HUMAN_ROBOT_FORMS:
+                raise ConfigError(f'{key} must be one of {HUMAN_ROBOT_FORMS}, got {value!r}')
+            return value
+        if name == 'planar':
+            if not isinstance(value, bool):
+                raise ConfigError(f'{key} must be true or false, got {value!r}')
+            return value
+        return _number(value, key, positive=name == 'alpha', nonnegative=True)
+    if cls is SolverConfig:
+        if name == 'line_search':
+            if value not in (None, 'strong_wolfe'):
+                raise ConfigError(f"{key} must be 'strong_wolfe' or null, got {value!r}")
+            return value
+        if name in ('max_evaluations', 'wall_time') and value is None:
+            return None
+        integer = name in ('max_iterations', 'max_evaluations', 'history_size')
+        return _number(value, key, positive=True, integer=integer)
+    # OptimizationConfig scalars
+    if name == 'smoothness':
+        if value not in SMOOTHNESS_VARIANTS:
+            raise ConfigError(f'{key} must be one of {SMOOTHNESS_VARIANTS}, got {value!r}')
+        return value
+    if name == 'warm_start_shift':
+        return _number(value, key, nonnegative=True, integer=True)
+    return _number(value, key, positive=name == 'alpha', nonnegative=True)

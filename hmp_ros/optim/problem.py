@@ -1,0 +1,257 @@
+"""One optimisation problem: the paper's total cost c(delta, x) = c_H + c_R + c_J.
+
+A :class:`MotionProblem` assembles the cost terms of :mod:`.costs` for a
+human task (a differentiable ``rollout(delta) -> states`` and the key-point
+kinematics), an optional robot task and an optional scene, with the lambda
+weights of an :class:`~.config.OptimizationConfig`. Terms whose weight is 0
+or whose inputs are absent are not computed. The variables are ``delta``
+(T, 66) and/or ``x`` (T, nq); the rollout runs once per evaluation, and not
+at all when only the robot is optimised (the human prediction is then fixed).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, Optional, Sequence
+
+import numpy as np
+import torch
+
+from hmp_ros.robot.model import RobotModel
+from hmp_ros.scene.primitives import Scene
+from hmp_ros.skeleton import KEY_POINT_INDEX, KEY_POINTS, STATE_DIM
+
+from . import costs
+from .config import OptimizationConfig
+from .solver import Evaluation, SolveResult, Variables, solve
+
+Rollout = Callable[[torch.Tensor], torch.Tensor]
+KeyPointsFn = Callable[[torch.Tensor], torch.Tensor]
+
+
+def _tensor(value, dtype, what: str, size: Optional[int] = None) -> torch.Tensor:
+    t = torch.as_tensor(np.asarray(value, dtype=np.float64) if not torch.is_tensor(value) else value)
+    t = t.detach().to(dtype)
+    if size is not None and t.numel() != size:
+        raise ValueError(f'{what} must have {size} values, got {t.numel()}')
+    if not torch.isfinite(t).all():
+        raise ValueError(f'{what} must be finite')
+    return t
+
+
+class HumanTask:
+    """The human side: rollout, kinematics, horizon, and optionally a goal.
+
+    ``goal`` (3 values, or 2 for x-y) is for key point ``goal_index`` at the
+    last step; ``start_points`` (9, 3) are the key points now (they anchor
+    the arc lengths); ``obstacle_points`` picks the key points kept off
+    obstacles (default: all 9).
+    """
+
+    def __init__(self, rollout: Rollout, key_points_fn: KeyPointsFn, horizon: int,
+                 goal=None, goal_index: int = KEY_POINT_INDEX['rWrist'], start_points=None,
+                 obstacle_points: Optional[Sequence[int]] = None):
+        if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f'horizon must be a positive integer, got {horizon!r}')
+        if not 0 <= int(goal_index) < len(KEY_POINTS):
+            raise ValueError(f'goal_index must be in 0..{len(KEY_POINTS) - 1}, got {goal_index}')
+        self.rollout = rollout
+        self.key_points_fn = key_points_fn
+        self.horizon = int(horizon)
+        self.goal = goal
+        self.goal_index = int(goal_index)
+        self.start_points = start_points
+        self.obstacle_points = list(range(len(KEY_POINTS))) if obstacle_points is None \
+            else [int(i) for i in obstacle_points]
+
+
+class RobotTask:
+    """The robot side: model, current configuration, goal of one frame.
+
+    ``frame`` (default the model's first tracked frame) is the point whose
+    position gets the goal, obstacle and human-robot terms; it stands for the
+    centre of its link's collision body (radius from the URDF). ``goal`` is a
+    position of that frame (3 values, or 2 for x-y).
+    """
+
+    def __init__(self, robot: RobotModel, start, goal=None, frame: Optional[str] = None):
+        self.robot = robot
+        self.start = np.asarray(start, dtype=np.float64).reshape(-1)
+        if self.start.size != robot.nq:
+            raise ValueError(f'robot start must have nq={robot.nq} values, got {self.start.size}')
+        self.frame = frame or robot.frames[0]
+        if self.frame not in robot.frames:
+            raise ValueError(f'frame {self.frame!r} is not tracked by the robot model '
+                             f'(tracked: {list(robot.frames)})')
+        self.frame_index = robot.frames.index(self.frame)
+        self.goal = None if goal is None else np.asarray(goal, dtype=np.float64).reshape(-1)
+        if self.goal is not None and self.goal.size not in (2, 3):
+            raise ValueError(f'robot goal must have 2 or 3 values, got {self.goal.size}')
+        self.radius = robot.frame_radius(self.frame)
+        self._goal_q: Optional[np.ndarray] = None
+
+    def goal_configuration(self) -> np.ndarray:
+        """A configuration reaching the goal (IK from the start); the start without a goal."""
+        if self.goal is None:
+            return self.start.copy()
+        if self._goal_q is None:
+            self._goal_q = self.robot.inverse_kinematics(self.frame, self.goal, self.start)
+        return self._goal_q
+
+    def straight_line(self, horizon: int) -> np.ndarray:
+        """(T, nq): from the start (excluded) to the goal configuration at the last step."""
+        s = np.arange(1, horizon + 1, dtype=np.float64)[:, None] / horizon
+        return self.start[None] + s * (self.goal_configuration() - self.start)[None]
+
+    def start_position(self) -> np.ndarray:
+        return self.robot.positions(self.start)[self.frame_index]
+
+
+class MotionProblem:
+    """c(delta, x) of the seed for the given tasks; see the module docstring."""
+
+    def __init__(self, config: OptimizationConfig, human: Optional[HumanTask] = None,
+                 robot: Optional[RobotTask] = None, scene: Optional[Scene] = None,
+                 optimize_human: bool = True, optimize_robot: bool = True,
+                 dtype: Optional[torch.dtype] = None):
+        if human is None and robot is None:
+            raise ValueError('a problem needs a human task, a robot task or both')
+        self.config = config
+        self.human = human
+        self.robot = robot
+        self.scene = scene if scene is not None and len(scene) else None
+        self.dtype = dtype or torch.get_default_dtype()
+        self.optimize_human = optimize_human and human is not None
+        self.optimize_robot = optimize_robot and robot is not None
+        if not (self.optimize_human or self.optimize_robot):
+            raise ValueError('nothing to optimise')
+        self.horizon = human.horizon if human is not None else None
+        w = config.weights
+        self._w = w
+        # Fixed inputs, converted once.
+        if human is not None:
+            self._human_goal = None if human.goal is None else _tensor(
+                human.goal, self.dtype, 'human goal')
+            if self._human_goal is not None and self._human_goal.numel() not in (2, 3):
+                raise ValueError('human goal must have 2 or 3 values')
+            self._start_points = None if human.start_points is None else _tensor(
+                human.start_points, self.dtype, 'start key points').reshape(-1, 3)
+        if robot is not None:
+            if self.horizon is None:
+                raise ValueError('a robot-only problem is not supported: give the human task '
+                                 '(its horizon sets the robot trajectory length)')
+            self._robot_start = _tensor(robot.start, self.dtype, 'robot start')
+            self._robot_start_point = _tensor(robot.start_position(), self.dtype, 'robot start point')
+            self._robot_goal = None if robot.goal is None else _tensor(robot.goal, self.dtype, 'robot goal')
+            self._K = costs.smoothness_matrix(self.horizon, config.smoothness, self.dtype)
+        self._fixed_human: Optional[Dict[str, torch.Tensor]] = None
+        self._fixed_robot: Optional[torch.Tensor] = None
+
+    # --------------------------------------------------------------- variables
+    def zero_delta(self) -> torch.Tensor:
+        return torch.zeros(self.horizon, STATE_DIM, dtype=self.dtype)
+
+    def straight_line(self) -> torch.Tensor:
+        return torch.as_tensor(self.robot.straight_line(self.horizon), dtype=self.dtype)
+
+    def initial(self) -> Variables:
+        """The unoptimised variables: delta = 0, the robot's straight line."""
+        out = {}
+        if self.optimize_human:
+            out['delta'] = self.zero_delta()
+        if self.optimize_robot:
+            out['x'] = self.straight_line()
+        return out
+
+    def fallback(self) -> Variables:
+        return self.initial()
+
+    # -------------------------------------------------------------- evaluation
+    def _human(self, delta: Optional[torch.Tensor]) -> Dict[str, torch.Tensor]:
+        if delta is None:
+            if self._fixed_human is None:
+                with torch.no_grad():
+                    # clone(): the rollout may return inference-mode tensors
+                    states = self.human.rollout(self.zero_delta()).clone()
+                    points = self.human.key_points_fn(states).clone()
+                self._fixed_human = {'states': states, 'key_points': points}
+            return self._fixed_human
+        states = self.human.rollout(delta)
+        if states.shape != (self.horizon, STATE_DIM):
+            raise ValueError(f'rollout must return ({self.horizon}, {STATE_DIM}) states, '
+                             f'got {tuple(states.shape)}')
+        states = states.to(self.dtype)
+        return {'states': states, 'key_points': self.human.key_points_fn(states).to(self.dtype)}
+
+    def human_robot_margin(self) -> float:
+        """Centre distance below which the 'margin' form acts (robot radius + safety + buffer)."""
+        return self.robot.radius + self.config.safety_distance + self.config.human_robot.buffer
+
+    def evaluate(self, variables: Variables) -> Evaluation:
+        """Total cost and its (unweighted) terms at ``variables``."""
+        w, cfg = self._w, self.config
+        terms: Dict[str, torch.Tensor] = {}
+        aux: Dict[str, torch.Tensor] = {}
+        delta = variables.get('delta')
+        points = None
+        if self.human is not None:
+            human = self._human(delta)
+            points = human['key_points']
+            aux.update(human)
+            if delta is not None and w.control > 0:
+                terms['control'] = costs.control_cost(delta)
+            if self._human_goal is not None and w.goal > 0:
+                terms['goal'] = costs.goal_cost(points[-1, self.human.goal_index], self._human_goal)
+            if self.scene is not None and w.obstacle > 0:
+                idx = self.human.obstacle_points
+                start = None if self._start_points is None else self._start_points[idx]
+                terms['obstacle'] = costs.obstacle_cost(points[:, idx], self.scene.sdf, cfg.alpha, start)
+        if self.robot is not None:
+            x = variables.get('x')
+            if x is None:
+                if self._fixed_robot is None:
+                    self._fixed_robot = self.straight_line()
+                x = self._fixed_robot
+            robot_points = self.robot.robot.frame_positions(x)[:, self.robot.frame_index]  # (T, 3)
+            aux['x'] = x
+            aux['robot_points'] = robot_points
+            if self._robot_goal is not None and w.robot_goal > 0:
+                terms['robot_goal'] = costs.goal_cost(robot_points[-1], self._robot_goal)
+            if self.scene is not None and w.robot_obstacle > 0:
+                terms['robot_obstacle'] = costs.obstacle_cost(
+                    robot_points, self.scene.sdf, cfg.alpha, self._robot_start_point, self.robot.radius)
+            if 'x' in variables and w.robot_smoothness > 0:
+                terms['robot_smoothness'] = costs.smoothness_cost(x, self._robot_start, matrix=self._K)
+            if points is not None and w.human_robot > 0:
+                hr = cfg.human_robot
+                terms['human_robot'] = costs.human_robot_cost(
+                    points, robot_points, alpha=hr.alpha, human_start=self._start_points,
+                    robot_start=self._robot_start_point, planar=hr.planar, form=hr.form,
+                    margin=self.human_robot_margin() if hr.form == 'margin' else None)
+        weight = {'control': w.control, 'goal': w.goal, 'obstacle': w.obstacle,
+                  'robot_goal': w.robot_goal, 'robot_obstacle': w.robot_obstacle,
+                  'robot_smoothness': w.robot_smoothness, 'human_robot': w.human_robot}
+        if terms:
+            total = sum(weight[k] * v for k, v in terms.items())
+        else:
+            total = sum((v.sum() * 0 for v in variables.values()), torch.zeros((), dtype=self.dtype))
+        return Evaluation(total, terms, aux)
+
+    __call__ = evaluate
+
+    def solve(self, init: Optional[Variables] = None) -> SolveResult:
+        """Optimise from ``init`` (e.g. a warm start; default the unoptimised
+        variables), falling back to the unoptimised ones if the guard trips."""
+        fallback = self.fallback()
+        if init is None:
+            init = fallback
+        else:
+            init = dict(init)
+            for k, v in fallback.items():
+                if k not in init:
+                    init[k] = v
+                elif tuple(init[k].shape) != tuple(v.shape):
+                    raise ValueError(f'initial {k} has shape {tuple(init[k].shape)}, '
+                                     f'the problem needs {tuple(v.shape)}')
+                init[k] = init[k].to(self.dtype)
+            init = {k: init[k] for k in fallback}
+        return solve(self.evaluate, init, fallback, self.config.solver)

@@ -1,0 +1,257 @@
+"""L-BFGS over named variables (delta, and x for the robot) with budgets and a guard.
+
+:func:`solve` minimises ``objective(variables) -> Evaluation`` with
+``torch.optim.LBFGS`` (strong-Wolfe line search by default) under an
+iteration, evaluation and wall-time budget. Each evaluation runs the
+objective (and so the rollout) exactly once, forward and backward; the
+solution's evaluation is kept, so the result needs no extra rollout.
+
+Guard: a non-finite cost or gradient at any evaluation, or a final cost
+above the initial one (divergence), returns the ``fallback`` variables
+instead (the unoptimised prediction: delta = 0, the robot's straight line or
+previous plan) with ``fell_back=True`` and the reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+
+import torch
+
+from .config import SolverConfig
+
+Variables = Dict[str, torch.Tensor]
+
+
+@dataclass
+class Evaluation:
+    """What an objective returns: the total cost (scalar tensor), its terms
+    (unweighted, for reporting) and any tensors worth keeping (e.g. states)."""
+
+    total: torch.Tensor
+    terms: Dict[str, torch.Tensor] = field(default_factory=dict)
+    aux: Dict[str, torch.Tensor] = field(default_factory=dict)
+
+
+@dataclass
+class SolveResult:
+    status: str            # converged | max_iterations | max_evaluations | time_budget | fallback
+    iterations: int
+    evaluations: int
+    wall_time: float       # seconds, the whole call
+    cost_initial: float
+    cost_final: float      # at the returned variables
+    fell_back: bool
+    reason: str
+    variables: Variables   # detached solution (or the fallback)
+    terms: Dict[str, float] = field(default_factory=dict)
+    aux: Dict[str, torch.Tensor] = field(default_factory=dict)
+
+    def summary(self) -> Dict[str, Any]:
+        """JSON-friendly fields (no tensors)."""
+        return {'status': self.status, 'iterations': self.iterations, 'evaluations': self.evaluations,
+                'wall_time': self.wall_time, 'cost_initial': self.cost_initial,
+                'cost_final': self.cost_final, 'fell_back': self.fell_back, 'reason': self.reason,
+                'terms': dict(self.terms)}
+
+
+class _Stop(Exception):
+    """Raised inside the closure to end the optimisation early."""
+
+    def __init__(self, status: str, reason: str):
+        super().__init__(reason)
+        self.status, self.reason = status, reason
+
+
+@dataclass
+class _Record:
+    values: Variables
+    total: float
+    evaluation: Evaluation
+
+
+def _detached(ev: Evaluation) -> Evaluation:
+    return Evaluation(ev.total.detach(), {k: v.detach() for k, v in ev.terms.items()},
+                      {k: v.detach() if torch.is_tensor(v) else v for k, v in ev.aux.items()})
+
+
+def _as_evaluation(out) -> Evaluation:
+    if isinstance(out, Evaluation):
+        return out
+    if torch.is_tensor(out):
+        return Evaluation(out)
+    raise TypeError(f'objective must return an Evaluation or a scalar tensor, got {type(out).__name__}')
+
+
+def _terms(ev: Evaluation) -> Dict[str, float]:
+    return {k: float(v) for k, v in ev.terms.items()}
+
+
+def solve(objective: Callable[[Variables], Any], init: Mapping[str, torch.Tensor],
+          fallback: Optional[Mapping[str, torch.Tensor]] = None,
+          config: SolverConfig = SolverConfig()) -> SolveResult:
+    """Minimise ``objective`` from ``init``; see the module docstring.
+
+    ``fallback`` defaults to ``init``. Budgets come from ``config``:
+    ``max_iterations`` (L-BFGS iterations), ``max_evaluations`` (objective
+    calls, line searches included) and ``wall_time`` (seconds; a new
+    evaluation is not started when the mean evaluation time would overrun it).
+    """
+    start = time.perf_counter()
+    if not init:
+        raise ValueError('nothing to optimise: init is empty')
+    fallback = dict(init if fallback is None else fallback)
+    if set(fallback) != set(init):
+        raise ValueError(f'fallback variables {sorted(fallback)} differ from init {sorted(init)}')
+    max_evals = config.max_evaluations or int(math.ceil(2.5 * config.max_iterations))
+    params = {k: v.detach().clone().requires_grad_(True) for k, v in init.items()}
+    names = list(params)
+    optimizer = torch.optim.LBFGS(
+        [params[k] for k in names], lr=config.lr, max_iter=config.max_iterations,
+        max_eval=max_evals + 1,  # the closure enforces the budget itself
+        tolerance_grad=config.tolerance_grad, tolerance_change=config.tolerance_change,
+        history_size=config.history_size, line_search_fn=config.line_search)
+
+    records: List[_Record] = []   # recent evaluations, to find the final iterate's
+    best: List[Optional[_Record]] = [None]
+    count = [0]
+    first_value = [math.nan]  # the initial cost, even when it is not finite
+
+    def closure():
+        n = count[0]
+        if n >= max_evals:
+            raise _Stop('max_evaluations', f'evaluation budget of {max_evals} reached')
+        if config.wall_time is not None and n > 0:
+            elapsed = time.perf_counter() - start
+            if elapsed + elapsed / n > config.wall_time:
+                raise _Stop('time_budget', f'wall-time budget of {config.wall_time:g} s reached')
+        optimizer.zero_grad()
+        ev = _as_evaluation(objective(params))
+        total = ev.total
+        if total.dim() != 0:
+            raise ValueError(f'objective must return a scalar cost, got shape {tuple(total.shape)}')
+        value = float(total.detach())
+        if n == 0:
+            first_value[0] = value
+        if not math.isfinite(value):
+            raise _Stop('fallback', f'non-finite cost ({value}) at evaluation {n + 1}')
+        total.backward()
+        for k in names:
+            g = params[k].grad
+            if g is not None and not torch.isfinite(g).all():
+                raise _Stop('fallback', f'non-finite gradient of {k!r} at evaluation {n + 1}')
+        count[0] = n + 1
+        rec = _Record({k: params[k].detach().clone() for k in names}, value, _detached(ev))
+        records.append(rec)
+        del records[:-40]  # a line search takes at most 25 evaluations
+        if best[0] is None or value < best[0].total:
+            best[0] = rec
+        return total
+
+    status, reason = None, ''
+    try:
+        optimizer.step(closure)
+    except _Stop as stop:
+        status, reason = stop.status, stop.reason
+    state = optimizer.state[optimizer._params[0]]
+    iterations = int(state.get('n_iter', 0))
+    cost_initial = first_value[0]
+    if not records and status is None:  # pragma: no cover - LBFGS always evaluates once
+        status, reason = 'fallback', 'no evaluation'
+
+    chosen: Optional[_Record] = None
+    if status is None:
+        # L-BFGS ended by itself: its final iterate was evaluated in the last line search.
+        current = {k: params[k].detach() for k in names}
+        for rec in reversed(records):
+            if all(torch.equal(rec.values[k], current[k]) for k in names):
+                chosen = rec
+                break
+        if chosen is None:
+            with torch.no_grad():
+                ev = _detached(_as_evaluation(objective(params)))
+            count[0] += 1
+            chosen = _Record({k: v.clone() for k, v in current.items()}, float(ev.total), ev)
+        status = 'max_iterations' if iterations >= config.max_iterations else 'converged'
+        reason = {'max_iterations': f'iteration budget of {config.max_iterations} reached',
+                  'converged': 'tolerance reached'}[status]
+        if not math.isfinite(chosen.total):
+            status, reason, chosen = 'fallback', f'non-finite final cost ({chosen.total})', None
+        elif chosen.total > cost_initial:
+            status, reason, chosen = ('fallback', f'diverged: final cost {chosen.total:.6g} above '
+                                      f'initial {cost_initial:.6g}', None)
+    elif status != 'fallback':
+        # A budget stopped it, possibly mid line search: take the best point evaluated.
+        chosen = best[0]
+
+    if chosen is None:
+        values = {k: v.detach().clone() for k, v in fallback.items()}
+        with torch.no_grad():
+            try:
+                ev = _detached(_as_evaluation(objective(values)))
+                cost_final = float(ev.total)
+            except (RuntimeError, ValueError):  # the fallback must be returned regardless
+                ev, cost_final = Evaluation(torch.tensor(math.nan)), math.nan
+        return SolveResult('fallback', iterations, count[0], time.perf_counter() - start,
+                           cost_initial, cost_final, True, reason, values, _terms(ev), ev.aux)
+    return SolveResult(status, iterations, count[0], time.perf_counter() - start, cost_initial,
+                       chosen.total, False, reason, chosen.values, _terms(chosen.evaluation),
+                       chosen.evaluation.aux)
+
+
+class WarmStart:
+    """The previous cycle's solution, shifted to seed the next one.
+
+    After a cycle the world has moved ``shift`` steps on, so step t of the new
+    problem is step t + shift of the old solution. delta is padded with zeros
+    (no correction: the network's own prediction), the robot trajectory with
+    its last configuration (standing at the end of the plan).
+    """
+
+    def __init__(self, shift: int = 1):
+        if shift < 0:
+            raise ValueError(f'shift must not be negative, got {shift}')
+        self.shift = shift
+        self._previous: Optional[Variables] = None
+
+    def update(self, variables: Mapping[str, torch.Tensor]) -> None:
+        """Remember a solution (e.g. ``result.variables``)."""
+        self._previous = {k: v.detach().clone() for k, v in variables.items()}
+
+    def reset(self) -> None:
+        self._previous = None
+
+    @property
+    def available(self) -> bool:
+        return self._previous is not None
+
+    def initial(self, horizon: int, robot_state: Optional[torch.Tensor] = None
+                ) -> Optional[Variables]:
+        """Shifted previous solution for a problem of ``horizon`` steps, or None.
+
+        ``robot_state`` (nq,), if given, pads x where the previous plan has no
+        step left (when the shift exceeds its length).
+        """
+        if self._previous is None:
+            return None
+        out = {}
+        for name, prev in self._previous.items():
+            rest = prev[self.shift:self.shift + horizon]
+            missing = horizon - rest.shape[0]
+            if missing > 0:
+                if name == 'x':
+                    if rest.shape[0] > 0:
+                        last = rest[-1:]
+                    elif robot_state is not None:
+                        last = torch.as_tensor(robot_state, dtype=prev.dtype).reshape(1, -1)
+                    else:
+                        last = prev[-1:]
+                    pad = last.expand(missing, -1)
+                else:
+                    pad = torch.zeros((missing,) + tuple(prev.shape[1:]), dtype=prev.dtype)
+                rest = torch.cat((rest, pad), dim=0)
+            out[name] = rest.clone()
+        return out
