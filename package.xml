@@ -7,6 +7,11 @@
   <maintainer email="maintainers@hmp-ros.invalid">hmp_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- launch/replay.launch.py -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>robot_state_publisher</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
