@@ -102,7 +102,9 @@ def test_cli_trains_from_bvh_and_resumes(real_clips, tmp_path, capsys):
     assert ckpt.spec.training['val_files'] == 1  # held out by file
     steps = load_checkpoint(tmp_path / 'cli.last.safetensors').resume['step']
     args[args.index('--epochs') + 1] = '2'
-    assert cli.main(args + ['--resume', str(tmp_path / 'cli.last.safetensors')]) == 0
+    # (the resumed run assembles its batches in a worker process)
+    assert cli.main(args + ['--workers', '1',
+                            '--resume', str(tmp_path / 'cli.last.safetensors')]) == 0
     last = load_checkpoint(tmp_path / 'cli.last.safetensors')
     assert last.resume['epoch'] == 2 and last.resume['step'] == 2 * steps
     capsys.readouterr()
@@ -114,3 +116,14 @@ def test_cli_trains_from_bvh_and_resumes(real_clips, tmp_path, capsys):
         assert cli.main(args[:-2] + ['--device', 'cuda']) == 1
         assert 'CUDA' in capsys.readouterr().err
     assert cli.main(['train', '--data', str(tmp_path / 'nothing'), '--out', str(out)]) == 1
+
+
+def test_paper_size_flag_trains_a_3_x_1000_network(real_clips, tmp_path):
+    out = tmp_path / 'paper.safetensors'
+    args = ['train', '--data', real_clips[0].source, '--out', str(out), '--paper-size',
+            '--batch', '2', '--max-minutes', '0.001', '--val-fraction', '0', '--no-progress',
+            '--cache-dir', str(tmp_path / 'cache'), '--device', 'cpu']
+    assert cli.main(args) == 0
+    ckpt = load_checkpoint(out)
+    assert (ckpt.spec.network.layers, ckpt.spec.network.hidden) == (3, 1000)
+    assert ckpt.state_dict['gru.weight_hh_l2'].shape == (3000, 1000)
