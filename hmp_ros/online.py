@@ -1,0 +1,480 @@
+"""Online prediction: a stream of observed states in, a predicted future out.
+
+:class:`OnlinePredictor` is the core of the ``hmp_predictor`` node and never
+imports rclpy. Per tracked person (a string id, ``'default'`` unless given)
+it keeps a ring buffer of the latest observed URDF states with their stamps
+(integer nanoseconds). Each :meth:`OnlinePredictor.step` then
+
+1. reads the history the network needs: ``observed`` frames at the model
+   rate (30 at 30 Hz), the last one at the newest stamp. When the input
+   runs at another rate (or jitters) the frames are interpolated -- base
+   translation linearly, every rotation by slerp; a sample within 0.5 ms of
+   a grid time is taken as it is;
+2. predicts ``horizon`` frames with the network (``stamps_ns`` are the newest
+   stamp plus ``k / rate``, k = 1 .. horizon);
+3. optionally bends the prediction (the seed's delta optimisation,
+   :mod:`hmp_ros.optim`) toward a goal of one key point at the last step
+   and/or away from the obstacles of a :class:`~hmp_ros.scene.primitives.Scene`.
+   The solve is warm-started from the previous cycle's delta shifted by the
+   number of model frames the history advanced since then (one frame when
+   cycles run at the model rate; the previous delta's step t + shift is the
+   new step t), under the iteration and wall-time budgets of the
+   :class:`~hmp_ros.optim.config.OptimizationConfig`. When the solver's guard
+   falls back, the unoptimised prediction is kept and reported
+   (``fell_back``), and the warm start is dropped.
+
+Input handling: a state whose stamp equals the newest one is dropped as a
+duplicate, an older one as out of order (both counted, see :meth:`stats`); a
+gap longer than ``max_gap`` seconds starts the history afresh (counted as a
+reset), since interpolating across it would invent motion. Malformed states
+(wrong size, non-finite values, a non-integer stamp) raise ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Deque, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+import torch
+
+from . import rotations
+from . import state as state_layout
+from .kinematics import HumanModel
+from .model.predictor import MotionPredictor
+from .optim.config import OptimizationConfig
+from .optim.problem import HumanTask, MotionProblem
+from .optim.solver import WarmStart
+from .scene.primitives import Scene
+from .skeleton import KEY_POINT_INDEX, KEY_POINTS, NUM_ROTATIONS, STATE_DIM
+
+DEFAULT_PERSON = 'default'
+DEFAULT_HORIZON = 30
+MAX_HORIZON = 120
+NS_PER_S = 1_000_000_000
+# A buffered sample this close to a grid time is used as it is (no interpolation).
+SNAP_NS = 500_000
+# Hard cap of buffered samples per person (a 1 kHz source fills it in 4 s).
+MAX_BUFFERED = 4096
+
+
+class NotReadyError(RuntimeError):
+    """Not enough history buffered for a prediction (see :meth:`OnlinePredictor.ready`)."""
+
+
+@dataclass
+class Prediction:
+    """One cycle's predicted future of one person.
+
+    ``stamps_ns[k]`` is the time of frame k: the newest observed stamp plus
+    ``(k + 1) / rate``. ``states_urdf`` are URDF joint values (JointState
+    layout), ``key_points`` the :data:`~hmp_ros.skeleton.KEY_POINTS` in
+    metres (world frame). ``optimised`` is True when the returned frames are
+    the solver's; ``fell_back`` when a solve was attempted and its guard
+    returned the unoptimised prediction instead. Times are seconds.
+    """
+
+    person: str
+    stamps_ns: np.ndarray          # (T,) int64
+    states_urdf: np.ndarray        # (T, 66)
+    key_points: np.ndarray         # (T, 9, 3)
+    optimised: bool
+    fell_back: bool
+    solve_time: float
+    predict_time: float
+    last_stamp_ns: int             # newest observed state
+    rate: float                    # Hz of the frames
+    age: float = 0.0               # s from the newest observed state to ``now_ns``
+    warm_started: bool = False
+    warm_shift: int = 0            # frames the previous delta was shifted by (if warm_started)
+    solver: Optional[Dict[str, Any]] = None   # SolveResult.summary() when a solve ran
+    reason: str = ''               # why it is not optimised (or why the solve fell back)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.stamps_ns.shape[0])
+
+    @property
+    def time_from_start_ns(self) -> np.ndarray:
+        """(T,) ns from the newest observed state to each frame."""
+        return self.stamps_ns - self.last_stamp_ns
+
+
+@dataclass
+class _Track:
+    """History and optimisation state of one person."""
+
+    stamps: Deque[int] = field(default_factory=lambda: deque(maxlen=MAX_BUFFERED))
+    states: Deque[np.ndarray] = field(default_factory=lambda: deque(maxlen=MAX_BUFFERED))
+    received: int = 0
+    accepted: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+    resets: int = 0
+    warm: WarmStart = field(default_factory=WarmStart)
+    warm_stamp: Optional[int] = None   # newest stamp of the cycle the warm start came from
+    goal: Optional[np.ndarray] = None
+    goal_index: int = KEY_POINT_INDEX['rWrist']
+
+    def clear(self) -> None:
+        self.stamps.clear()
+        self.states.clear()
+        self.warm.reset()
+        self.warm_stamp = None
+
+    def counters(self) -> Dict[str, int]:
+        return {'received': self.received, 'accepted': self.accepted,
+                'duplicates': self.duplicates, 'out_of_order': self.out_of_order,
+                'resets': self.resets, 'buffered': len(self.stamps)}
+
+
+def _check_horizon(horizon) -> int:
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
+        raise ValueError(f'horizon must be an integer number of frames, got {horizon!r}')
+    if not 1 <= int(horizon) <= MAX_HORIZON:
+        raise ValueError(f'horizon must be in 1..{MAX_HORIZON} frames, got {horizon}')
+    return int(horizon)
+
+
+def _key_index(name: str) -> int:
+    if name not in KEY_POINT_INDEX:
+        raise ValueError(f'unknown key point {name!r}; one of {", ".join(KEY_POINTS)}')
+    return KEY_POINT_INDEX[name]
+
+
+def _slerp_rotations(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Euler XYZ rotations (N, R, 3) a -> b at fractions w (N,): shortest-arc slerp."""
+    qa = rotations.matrix_to_quat(rotations.euler_xyz_to_matrix(a))
+    qb = rotations.matrix_to_quat(rotations.euler_xyz_to_matrix(b))
+    dot = (qa * qb).sum(-1, keepdims=True)
+    qb = np.where(dot < 0, -qb, qb)
+    dot = np.clip(np.abs(dot), 0.0, 1.0)
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    ww = w[:, None, None]
+    small = sin < 1e-6
+    safe = np.where(small, 1.0, sin)
+    ca = np.where(small, 1 - ww, np.sin((1 - ww) * theta) / safe)
+    cb = np.where(small, ww, np.sin(ww * theta) / safe)
+    q = ca * qa + cb * qb
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return rotations.matrix_to_euler_xyz(rotations.quat_to_matrix(q))
+
+
+def resample_states(stamps_ns: np.ndarray, states: np.ndarray, grid_ns: np.ndarray) -> np.ndarray:
+    """URDF states (N, 66) at increasing ``stamps_ns`` -> states at ``grid_ns`` (M, 66).
+
+    Grid times within :data:`SNAP_NS` of a sample take that sample; others
+    are interpolated between their neighbours (base translation linearly,
+    rotations by slerp). Grid times outside the samples are clamped to the
+    first/last sample.
+    """
+    stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+    states = np.asarray(states, dtype=np.float64)
+    grid_ns = np.asarray(grid_ns, dtype=np.int64)
+    if states.ndim != 2 or states.shape != (stamps_ns.shape[0], STATE_DIM) or len(states) == 0:
+        raise ValueError(f'states must be (N >= 1, {STATE_DIM}) matching the stamps')
+    if len(stamps_ns) == 1:
+        return np.repeat(states, len(grid_ns), axis=0)
+    i1 = np.clip(np.searchsorted(stamps_ns, grid_ns, side='left'), 1, len(stamps_ns) - 1)
+    i0 = i1 - 1
+    t0, t1 = stamps_ns[i0], stamps_ns[i1]
+    w = np.clip((grid_ns - t0) / (t1 - t0).astype(np.float64), 0.0, 1.0)
+    w = np.where(np.abs(grid_ns - t0) <= SNAP_NS, 0.0, w)
+    w = np.where(np.abs(t1 - grid_ns) <= SNAP_NS, 1.0, w)
+    out = np.where((w >= 1.0)[:, None], states[i1], states[i0])
+    mid = (w > 0.0) & (w < 1.0)
+    if mid.any():
+        a, b, wm = states[i0[mid]], states[i1[mid]], w[mid]
+        base = a[:, :3] + wm[:, None] * (b[:, :3] - a[:, :3])
+        rot = _slerp_rotations(a[:, 3:].reshape(-1, NUM_ROTATIONS, 3),
+                               b[:, 3:].reshape(-1, NUM_ROTATIONS, 3), wm)
+        out[mid] = np.concatenate((base, rot.reshape(-1, NUM_ROTATIONS * 3)), axis=1)
+    return out
+
+
+class OnlinePredictor:
+    """Buffers observed states per person and predicts (and bends) their future.
+
+    ``predictor``: the network; ``human``: the subject's kinematics (default
+    adult if None); ``horizon``: predicted frames (1..120, at the model
+    rate); ``config``: optimisation settings (``OptimizationConfig.default()``
+    if None); ``optimise``: bend predictions when a goal or obstacles are
+    set; ``goal_key_point``: the key point a goal is for; ``max_gap``:
+    seconds between two states beyond which the history restarts.
+    """
+
+    def __init__(self, predictor: MotionPredictor, human: Optional[HumanModel] = None,
+                 horizon: int = DEFAULT_HORIZON, config: Optional[OptimizationConfig] = None,
+                 optimise: bool = False, goal_key_point: str = 'rWrist', max_gap: float = 0.5):
+        if not isinstance(predictor, MotionPredictor):
+            raise TypeError(f'predictor must be a MotionPredictor, got {type(predictor).__name__}')
+        self.predictor = predictor
+        self.human = human or HumanModel.default()
+        self.horizon = _check_horizon(horizon)
+        self.config = config if config is not None else OptimizationConfig.default()
+        if not isinstance(self.config, OptimizationConfig):
+            raise TypeError('config must be an OptimizationConfig')
+        self.optimise = bool(optimise)
+        self.goal_index = _key_index(goal_key_point)
+        if not (isinstance(max_gap, (int, float)) and math.isfinite(max_gap) and max_gap > 0):
+            raise ValueError(f'max_gap must be a positive number of seconds, got {max_gap!r}')
+        self.max_gap_ns = int(round(max_gap * NS_PER_S))
+        if self.max_gap_ns <= self.frame_ns:
+            raise ValueError(f'max_gap ({max_gap} s) must exceed one model frame '
+                             f'({1 / self.rate:.4f} s)')
+        self.scene: Optional[Scene] = None
+        self._tracks: Dict[str, _Track] = {}
+
+    @classmethod
+    def from_checkpoint(cls, path: Union[str, Path], device: str = 'cpu', **kwargs
+                        ) -> 'OnlinePredictor':
+        return cls(MotionPredictor.from_checkpoint(path, device=device), **kwargs)
+
+    # ------------------------------------------------------------ properties
+    @property
+    def rate(self) -> float:
+        return float(self.predictor.rate)
+
+    @property
+    def observed(self) -> int:
+        return int(self.predictor.observed)
+
+    @property
+    def frame_ns(self) -> float:
+        return NS_PER_S / self.rate
+
+    @property
+    def window_ns(self) -> int:
+        """Time spanned by the history the network reads (observed - 1 frames)."""
+        return int(round((self.observed - 1) * self.frame_ns))
+
+    def people(self) -> List[str]:
+        return list(self._tracks)
+
+    # ------------------------------------------------------------- settings
+    def set_horizon(self, horizon: int) -> None:
+        self.horizon = _check_horizon(horizon)
+
+    def set_human(self, human: HumanModel) -> None:
+        """A new subject (e.g. from a robot_description): warm starts are dropped."""
+        if not isinstance(human, HumanModel):
+            raise TypeError(f'human must be a HumanModel, got {type(human).__name__}')
+        self.human = human
+        for track in self._tracks.values():
+            track.warm.reset()
+            track.warm_stamp = None
+
+    def set_scene(self, scene: Optional[Scene]) -> None:
+        if scene is not None and not isinstance(scene, Scene):
+            raise TypeError(f'scene must be a Scene or None, got {type(scene).__name__}')
+        self.scene = scene if scene else None
+
+    def set_goal(self, point, key_point: Optional[str] = None,
+                 person: str = DEFAULT_PERSON) -> None:
+        """Goal (x, y, z in metres, world frame) of ``key_point`` at the last
+        predicted step; ``None`` clears it."""
+        track = self._track(person)
+        if key_point is not None:
+            track.goal_index = _key_index(key_point)
+        if point is None:
+            track.goal = None
+            return
+        goal = np.asarray(point, dtype=np.float64).reshape(-1)
+        if goal.size != 3 or not np.all(np.isfinite(goal)):
+            raise ValueError(f'goal must be 3 finite numbers (x, y, z), got {point!r}')
+        track.goal = goal
+
+    def goal(self, person: str = DEFAULT_PERSON) -> Optional[np.ndarray]:
+        track = self._tracks.get(person)
+        return None if track is None or track.goal is None else track.goal.copy()
+
+    def reset(self, person: Optional[str] = None) -> None:
+        """Forget the history of ``person`` (all people if None)."""
+        if person is None:
+            self._tracks.clear()
+        else:
+            self._tracks.pop(person, None)
+
+    def _track(self, person: str) -> _Track:
+        if not isinstance(person, str) or not person:
+            raise ValueError(f'person id must be a non-empty string, got {person!r}')
+        if person not in self._tracks:
+            self._tracks[person] = _Track(warm=WarmStart(self.config.warm_start_shift),
+                                          goal_index=self.goal_index)
+        return self._tracks[person]
+
+    # ----------------------------------------------------------------- input
+    def add(self, stamp_ns: int, state_urdf, person: str = DEFAULT_PERSON) -> bool:
+        """Buffer one observed URDF state; False if dropped (duplicate or out of order).
+
+        Raises ``ValueError`` for a malformed state or stamp (nothing is buffered).
+        """
+        if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)):
+            raise ValueError(f'stamp must be integer nanoseconds, got {stamp_ns!r}')
+        state = np.asarray(state_urdf, dtype=np.float64)
+        if state.shape != (STATE_DIM,):
+            raise ValueError(f'state must have {STATE_DIM} values, got shape {state.shape}')
+        if not np.all(np.isfinite(state)):
+            raise ValueError('state contains non-finite values')
+        stamp = int(stamp_ns)
+        track = self._track(person)
+        track.received += 1
+        if track.stamps:
+            newest = track.stamps[-1]
+            if stamp == newest:
+                track.duplicates += 1
+                return False
+            if stamp < newest:
+                track.out_of_order += 1
+                return False
+            if stamp - newest > self.max_gap_ns:
+                track.clear()
+                track.resets += 1
+        track.stamps.append(stamp)
+        track.states.append(state.copy())
+        track.accepted += 1
+        # Keep one sample before the window start (interpolation needs it) and one spare frame.
+        keep_from = stamp - self.window_ns - 2 * int(self.frame_ns)
+        while len(track.stamps) > 2 and track.stamps[1] <= keep_from:
+            track.stamps.popleft()
+            track.states.popleft()
+        return True
+
+    def ready(self, person: str = DEFAULT_PERSON) -> bool:
+        """True once the buffer spans ``observed`` frames at the model rate (1 s)."""
+        track = self._tracks.get(person)
+        if track is None or not track.stamps:
+            return False
+        return track.stamps[-1] - track.stamps[0] >= self.window_ns - SNAP_NS
+
+    def last_stamp(self, person: str = DEFAULT_PERSON) -> Optional[int]:
+        track = self._tracks.get(person)
+        return None if track is None or not track.stamps else int(track.stamps[-1])
+
+    def stats(self, person: Optional[str] = None) -> Dict[str, int]:
+        """Input counters of ``person``, or summed over everyone if None."""
+        tracks = list(self._tracks.values()) if person is None else \
+            [self._tracks[person]] if person in self._tracks else []
+        total = _Track().counters()
+        for track in tracks:
+            for key, value in track.counters().items():
+                total[key] += value
+        return total
+
+    def history(self, person: str = DEFAULT_PERSON) -> Tuple[np.ndarray, np.ndarray]:
+        """(grid stamps (H,), URDF states (H, 66)) at the model rate, ending at the newest stamp."""
+        if not self.ready(person):
+            raise NotReadyError(self._not_ready_message(person))
+        track = self._tracks[person]
+        newest = track.stamps[-1]
+        offsets = np.round(np.arange(self.observed - 1, -1, -1) * self.frame_ns).astype(np.int64)
+        grid = newest - offsets
+        states = resample_states(np.fromiter(track.stamps, np.int64, len(track.stamps)),
+                                 np.stack(track.states), grid)
+        return grid, states
+
+    def _not_ready_message(self, person: str) -> str:
+        track = self._tracks.get(person)
+        if track is None or not track.stamps:
+            return f'no state of person {person!r} yet'
+        span = (track.stamps[-1] - track.stamps[0]) / NS_PER_S
+        return (f'person {person!r}: {span:.3f} s of history buffered, the network needs '
+                f'{self.window_ns / NS_PER_S:.3f} s ({self.observed} frames at {self.rate:g} Hz)')
+
+    # ------------------------------------------------------------ prediction
+    def warm_up(self) -> None:
+        """Run the network once and one L-BFGS step on a dummy problem.
+
+        The first optimiser step of a process imports parts of torch lazily
+        (seconds); doing it here keeps that out of the first cycle's budget.
+        """
+        history = np.zeros((self.observed, STATE_DIM))
+        delta = torch.zeros(1, STATE_DIM, dtype=self.predictor.dtype, requires_grad=True)
+        optimizer = torch.optim.LBFGS([delta], max_iter=1)
+
+        def closure():
+            optimizer.zero_grad()
+            loss = self.predictor.predict(history, 1, delta).square().sum()
+            loss.backward()
+            return loss
+
+        optimizer.step(closure)
+
+    def step(self, now_ns: Optional[int] = None, person: str = DEFAULT_PERSON) -> Prediction:
+        """Predict ``horizon`` frames of ``person`` (and optimise; see the module doc).
+
+        ``now_ns`` (default: the newest stamp) only sets ``Prediction.age``.
+        Raises :class:`NotReadyError` while :meth:`ready` is False.
+        """
+        _, history_urdf = self.history(person)
+        track = self._tracks[person]
+        newest = int(track.stamps[-1])
+        horizon = self.horizon
+        history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
+
+        start = time.perf_counter()
+        future = self.predictor.predict(history, horizon).detach().cpu().to(torch.float64)
+        predict_time = time.perf_counter() - start
+
+        optimised = fell_back = warm_started = False
+        warm_shift = 0
+        solve_time, summary = 0.0, None
+        reason = ''
+        scene = self.scene
+        if not self.optimise:
+            reason = 'optimisation off'
+        elif track.goal is None and scene is None:
+            reason = 'no goal and no obstacles'
+        else:
+            start = time.perf_counter()
+            states, result, warm_started = self._solve(track, history, newest, horizon, scene)
+            warm_shift = track.warm.shift if warm_started else 0
+            solve_time = time.perf_counter() - start
+            summary = result.summary()
+            if result.fell_back:
+                fell_back, reason = True, f'solver fell back: {result.reason}'
+            else:
+                optimised, future = True, states
+        with torch.no_grad():
+            key_points = self.human.torch_key_points(future, 'expmap').numpy()
+        stamps = newest + np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
+        age = 0.0 if now_ns is None else (int(now_ns) - newest) / NS_PER_S
+        return Prediction(person, stamps, state_layout.expmap_to_urdf(future.numpy()), key_points,
+                          optimised, fell_back, solve_time, predict_time, newest, self.rate, age,
+                          warm_started, warm_shift, summary, reason)
+
+    def _solve(self, track: _Track, history: np.ndarray, newest: int, horizon: int,
+               scene: Optional[Scene]):
+        predictor, human = self.predictor, self.human
+
+        def rollout(delta: torch.Tensor) -> torch.Tensor:
+            return predictor.predict(history, horizon, delta).cpu()
+
+        def key_points_fn(states: torch.Tensor) -> torch.Tensor:
+            return human.torch_key_points(states, 'expmap')
+
+        dtype = predictor.dtype
+        with torch.no_grad():
+            start_points = human.torch_key_points(
+                torch.as_tensor(history[-1:], dtype=dtype), 'expmap')[0]
+        task = HumanTask(rollout, key_points_fn, horizon, goal=track.goal,
+                         goal_index=track.goal_index, start_points=start_points)
+        problem = MotionProblem(self.config, task, scene=scene, dtype=dtype)
+        init = None
+        if track.warm.available and track.warm_stamp is not None:
+            # Frames the history advanced since the cycle that produced the warm start.
+            track.warm.shift = max(0, int(round((newest - track.warm_stamp) / self.frame_ns)))
+            init = track.warm.initial(horizon)
+        result = problem.solve(init)
+        if result.fell_back:
+            track.warm.reset()
+            track.warm_stamp = None
+            return None, result, init is not None
+        track.warm.update(result.variables)
+        track.warm_stamp = newest
+        return result.aux['states'].detach().cpu().to(torch.float64), result, init is not None
