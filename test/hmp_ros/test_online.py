@@ -1,0 +1,276 @@
+"""OnlinePredictor without ROS: buffering, resampling, prediction, delta optimisation."""
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros import state as state_layout
+from hmp_ros.kinematics import HumanModel
+from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
+from hmp_ros.model.network import MotionNetwork, NetworkConfig
+from hmp_ros.model.normalization import Normalization
+from hmp_ros.model.predictor import MotionPredictor
+from hmp_ros.online import (MAX_HORIZON, NotReadyError, OnlinePredictor, resample_states)
+from hmp_ros.optim.config import OptimizationConfig
+from hmp_ros.scene.primitives import Scene, Sphere
+from hmp_ros.skeleton import KEY_POINT_INDEX, STATE_DIM
+from hmp_ros.synth import synthesize
+
+RATE = 30.0
+FRAME_NS = 1e9 / RATE
+T0 = 5_000_000_000
+RWRIST = KEY_POINT_INDEX['rWrist']
+
+
+def stamps_at(n, rate=RATE, t0=T0):
+    return t0 + np.round(np.arange(n) * 1e9 / rate).astype(np.int64)
+
+
+@pytest.fixture(scope='module')
+def motion():
+    return synthesize(8.0, seed=3, rate=RATE)  # (241, 66) URDF states
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory, motion):
+    """A tiny real network (hidden 16), saved and loaded with the project's checkpoint API."""
+    expmap = state_layout.urdf_to_expmap(motion, time_axis=0)
+    windows = np.stack([expmap[i:i + 60] for i in range(0, len(expmap) - 60, 15)])
+    torch.manual_seed(0)
+    net = MotionNetwork(NetworkConfig(hidden=16, layers=2), Normalization.from_windows(windows))
+    torch.nn.init.normal_(net.out.weight, std=0.3)  # an output that depends on the input
+    spec = ModelSpec(net.config, net.normalization, rate=RATE, observed=30, predicted=30)
+    return save_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', net, spec)
+
+
+@pytest.fixture(scope='module')
+def network(checkpoint):
+    return MotionPredictor.from_checkpoint(checkpoint)
+
+
+def config(**solver):
+    budget = {'max_iterations': 25, 'wall_time': 3.0}
+    budget.update(solver)
+    return OptimizationConfig.default().with_solver(**budget)
+
+
+def fill(online, motion, n, start=0, person='default', rate=RATE):
+    for stamp, state in zip(stamps_at(n, rate, T0 + round(start * 1e9 / rate)),
+                            motion[start:start + n]):
+        assert online.add(int(stamp), state, person)
+
+
+def test_ready_after_one_second_and_bounded_buffer(network, motion):
+    online = OnlinePredictor(network)
+    assert not online.ready()
+    with pytest.raises(NotReadyError, match='no state'):
+        online.step()
+    fill(online, motion, 29)
+    assert not online.ready()
+    with pytest.raises(NotReadyError, match='30 frames'):
+        online.step()
+    fill(online, motion, 1, start=29)
+    assert online.ready()
+    fill(online, motion, 170, start=30)
+    stats = online.stats()
+    assert stats['accepted'] == stats['received'] == 200
+    # A ring buffer: the 1 s the network reads plus a few frames, not everything.
+    assert 30 <= stats['buffered'] <= 34
+    grid, history = online.history()
+    np.testing.assert_array_equal(history, motion[170:200])
+    np.testing.assert_allclose(grid, stamps_at(200)[170:200], atol=1)  # ns rounding
+
+
+def test_duplicate_and_out_of_order_stamps_are_dropped_and_counted(network, motion):
+    online = OnlinePredictor(network)
+    stamps = stamps_at(40)
+    for i in range(35):
+        assert online.add(int(stamps[i]), motion[i])
+    before = online.history()[1].copy()
+    assert not online.add(int(stamps[34]), motion[100])        # duplicate stamp
+    assert not online.add(int(stamps[20]), motion[101])        # older than the newest
+    assert not online.add(int(stamps[34]) - 1, motion[102])    # 1 ns older
+    stats = online.stats()
+    assert (stats['duplicates'], stats['out_of_order'], stats['accepted']) == (1, 2, 35)
+    np.testing.assert_array_equal(online.history()[1], before)
+    assert online.last_stamp() == stamps[34]
+
+
+def test_gap_restarts_the_history(network, motion):
+    online = OnlinePredictor(network, max_gap=0.5)
+    fill(online, motion, 40)
+    assert online.ready()
+    assert online.add(int(stamps_at(40)[-1] + 600_000_000), motion[40])  # 0.6 s later
+    assert online.stats()['resets'] == 1
+    assert not online.ready() and online.stats()['buffered'] == 1
+
+
+def test_resampling_a_faster_stream_to_the_model_rate():
+    truth = synthesize(3.0, seed=5, rate=90.0)          # ground truth at 90 Hz
+    human = HumanModel.default()
+    stamps90 = stamps_at(len(truth), 90.0)
+    net_rate_grid = np.arange(len(truth))[::-3][:30][::-1]  # 30 Hz frames ending at the last one
+    for step, tol_m in ((2, 0.01), (1, 1e-9)):      # 45 Hz input (interpolated) / 90 Hz (exact)
+        idx = np.arange(len(truth))[::-step][::-1]     # samples that include the last frame
+        out = resample_states(stamps90[idx], truth[idx], stamps90[net_rate_grid])
+        err = np.linalg.norm(human.key_points(out) - human.key_points(truth[net_rate_grid]),
+                             axis=-1)
+        assert err.max() < tol_m, (step, err.max())
+    # Interpolation is needed: the nearest 45 Hz sample would be clearly worse.
+    idx = np.arange(len(truth))[::-2][::-1]
+    nearest = idx[np.abs(idx[None, :] - net_rate_grid[:, None]).argmin(1)]
+    near_err = np.linalg.norm(human.key_points(truth[nearest])
+                              - human.key_points(truth[net_rate_grid]), axis=-1).max()
+    interp = resample_states(stamps90[idx], truth[idx], stamps90[net_rate_grid])
+    interp_err = np.linalg.norm(human.key_points(interp)
+                                - human.key_points(truth[net_rate_grid]), axis=-1).max()
+    assert interp_err < 0.5 * near_err
+
+
+def test_slerp_halfway_between_two_rotations():
+    a = np.zeros((2, STATE_DIM))
+    a[1, 0] = 1.0                      # base x: 0 -> 1 m
+    a[1, 3 + 3 * 5 + 2] = 1.2          # lShoulder RotZ: 0 -> 1.2 rad
+    a[1, 5] = -3.0                     # base RotZ 0 -> -3 rad: the short way round
+    out = resample_states(np.array([0, 100_000_000]), a, np.array([50_000_000]))[0]
+    assert out[0] == pytest.approx(0.5)
+    assert out[3 + 3 * 5 + 2] == pytest.approx(0.6)
+    assert out[5] == pytest.approx(-1.5)
+
+
+def test_online_stream_at_another_rate_becomes_ready_and_predicts(network):
+    online = OnlinePredictor(network, horizon=10)
+    motion60 = synthesize(2.0, seed=2, rate=60.0)
+    stamps = stamps_at(len(motion60), 60.0)
+    for i in range(58):
+        online.add(int(stamps[i]), motion60[i])
+    assert not online.ready()            # 57/60 s < 29/30 s
+    online.add(int(stamps[58]), motion60[58])
+    assert online.ready()
+    grid, history = online.history()
+    assert np.allclose(np.diff(grid), FRAME_NS, atol=1)
+    np.testing.assert_allclose(history, motion60[58::-2][::-1][-30:], atol=1e-9)  # grid on samples
+    assert online.step().states_urdf.shape == (10, STATE_DIM)
+
+
+def test_prediction_shapes_stamps_and_values(network, motion):
+    human = HumanModel.default()
+    online = OnlinePredictor(network, human=human, horizon=45)
+    fill(online, motion, 50)
+    now = int(stamps_at(50)[-1]) + 20_000_000
+    pred = online.step(now)
+    assert pred.horizon == 45 and pred.states_urdf.shape == (45, STATE_DIM)
+    assert pred.key_points.shape == (45, 9, 3)
+    assert np.all(np.isfinite(pred.states_urdf)) and np.all(np.isfinite(pred.key_points))
+    last = int(stamps_at(50)[-1])
+    assert pred.last_stamp_ns == last and pred.age == pytest.approx(0.02)
+    expected = last + np.round(np.arange(1, 46) * FRAME_NS).astype(np.int64)
+    np.testing.assert_array_equal(pred.stamps_ns, expected)
+    assert not pred.optimised and not pred.fell_back and pred.solve_time == 0.0
+    assert pred.predict_time > 0 and pred.reason == 'optimisation off'
+    # The network's own prediction of the same history, and its key points.
+    direct = network.predict_urdf(motion[20:50], 45)
+    np.testing.assert_allclose(human.key_points(pred.states_urdf), human.key_points(direct),
+                               atol=1e-5)
+    np.testing.assert_allclose(pred.key_points, human.key_points(pred.states_urdf), atol=1e-5)
+
+
+def test_horizon_limits(network, motion):
+    online = OnlinePredictor(network, horizon=MAX_HORIZON)
+    fill(online, motion, 30)
+    assert online.step().states_urdf.shape == (120, STATE_DIM)
+    for bad in (0, 121, 2.5, True):
+        with pytest.raises(ValueError, match='horizon'):
+            OnlinePredictor(network, horizon=bad)
+        with pytest.raises(ValueError, match='horizon'):
+            online.set_horizon(bad)
+
+
+def test_goal_optimisation_moves_the_key_point_and_warm_starts_next_cycle(network, motion):
+    online = OnlinePredictor(network, horizon=30, config=config(), optimise=True)
+    online.warm_up()
+    fill(online, motion, 40)
+    plain = online.step()
+    assert not plain.optimised and plain.reason == 'no goal and no obstacles'
+    goal = plain.key_points[-1, RWRIST] + np.array([0.25, -0.15, 0.2])
+    online.set_goal(goal, 'rWrist')
+    first = online.step()
+    assert first.optimised and not first.fell_back and not first.warm_started
+    before = np.linalg.norm(plain.key_points[-1, RWRIST] - goal)
+    after = np.linalg.norm(first.key_points[-1, RWRIST] - goal)
+    assert after < 0.3 * before, (before, after)
+    assert first.solve_time > 0 and first.solver['iterations'] >= 1
+    assert first.solver['cost_final'] < first.solver['cost_initial']
+    # The optimisation bends, it does not jump: the first frame stays near the network's.
+    assert np.linalg.norm(first.key_points[0] - plain.key_points[0], axis=-1).max() < 0.05
+
+    # Next cycle, one frame later: seeded with the previous delta shifted by one step.
+    fill(online, motion, 1, start=40)
+    second = online.step()
+    assert second.warm_started and second.warm_shift == 1 and second.optimised
+    # The shifted solution starts far below delta = 0 (whose cost is the first cycle's start).
+    assert second.solver['cost_initial'] < 0.25 * first.solver['cost_initial']
+    assert np.linalg.norm(second.key_points[-1, RWRIST] - goal) < 0.3 * before
+
+    # Three frames later (a 10 Hz cycle at a 30 Hz model): shifted by three.
+    fill(online, motion, 3, start=41)
+    assert online.step().warm_shift == 3
+
+    online.set_goal(None)
+    assert not online.step().optimised
+
+
+def test_solver_fallback_keeps_the_unoptimised_prediction(network, motion):
+    # A key point deep inside an obstacle with a huge alpha: exp(-alpha SDF) overflows,
+    # the solver's guard falls back to delta = 0.
+    cfg = config().replace(alpha=1.0e4)
+    online = OnlinePredictor(network, config=cfg, optimise=True)
+    fill(online, motion, 30)
+    plain = online.step()
+    pelvis = plain.key_points[0, KEY_POINT_INDEX['pelvis']]
+    online.set_scene(Scene([Sphere(pelvis, 0.5)]))
+    pred = online.step()
+    assert pred.fell_back and not pred.optimised
+    assert 'fell back' in pred.reason and pred.solver['fell_back']
+    np.testing.assert_allclose(pred.states_urdf, plain.states_urdf, atol=1e-9)
+    online.set_scene(None)
+    assert online.step().reason == 'no goal and no obstacles'
+
+
+def test_people_are_tracked_apart(network, motion):
+    online = OnlinePredictor(network, horizon=5)
+    fill(online, motion, 30, person='alice')
+    fill(online, motion, 10, start=100, person='bob')
+    assert online.ready('alice') and not online.ready('bob') and not online.ready()
+    assert sorted(online.people()) == ['alice', 'bob']
+    assert online.step(person='alice').person == 'alice'
+    with pytest.raises(NotReadyError):
+        online.step(person='bob')
+    assert online.stats('bob')['accepted'] == 10 and online.stats()['accepted'] == 40
+    online.reset('alice')
+    assert not online.ready('alice')
+
+
+def test_bad_input_is_rejected(network, motion):
+    online = OnlinePredictor(network)
+    with pytest.raises(ValueError, match='66'):
+        online.add(T0, motion[0, :65])
+    bad = motion[0].copy()
+    bad[10] = np.nan
+    with pytest.raises(ValueError, match='non-finite'):
+        online.add(T0, bad)
+    with pytest.raises(ValueError, match='integer nanoseconds'):
+        online.add(1.5e9, motion[0])
+    with pytest.raises(ValueError, match='person'):
+        online.add(T0, motion[0], person='')
+    assert online.stats()['accepted'] == 0 and online.last_stamp() is None
+    with pytest.raises(ValueError, match='key point'):
+        OnlinePredictor(network, goal_key_point='nose')
+    with pytest.raises(ValueError, match='goal'):
+        online.set_goal([1.0, 2.0])
+    with pytest.raises(ValueError, match='goal'):
+        online.set_goal([1.0, np.inf, 0.0])
+    with pytest.raises(ValueError, match='max_gap'):
+        OnlinePredictor(network, max_gap=0.01)
+    with pytest.raises(TypeError):
+        OnlinePredictor('models/none.safetensors')
