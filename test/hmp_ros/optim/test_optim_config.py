@@ -1,0 +1,49 @@
+"""Optimisation config: the shipped YAML and errors that name the key."""
+
+import pytest
+
+from hmp_ros.optim.config import ConfigError, OptimizationConfig
+from hmp_ros.resources import config_path
+
+
+def test_shipped_yaml_matches_the_documented_defaults():
+    cfg = OptimizationConfig.from_yaml(config_path('optimization.yaml'))
+    assert cfg == OptimizationConfig() == OptimizationConfig.default()
+    assert cfg.human_robot.form == 'margin' and cfg.smoothness == 'free_end'
+    assert cfg.solver.line_search == 'strong_wolfe' and cfg.solver.wall_time is None
+
+
+def test_partial_dicts_keep_the_other_defaults():
+    cfg = OptimizationConfig.from_dict({'weights': {'goal': 5}, 'solver': {'wall_time': 0.2}})
+    assert cfg.weights.goal == 5.0 and cfg.weights.control == OptimizationConfig().weights.control
+    assert cfg.solver.wall_time == 0.2 and cfg.solver.max_iterations == 100
+    assert cfg.with_weights(human_robot=0).weights.human_robot == 0.0
+
+
+@pytest.mark.parametrize('data, message', [
+    ({'weight': {}}, r"unknown keys \['weight'\]"),
+    ({'weights': {'goal': -1}}, 'weights: goal must not be negative'),
+    ({'weights': {'lambda_8': 1}}, r"weights: unknown keys \['lambda_8'\]"),
+    ({'alpha': 0}, 'alpha must be positive'),
+    ({'alpha': 'big'}, 'alpha must be a number'),
+    ({'smoothness': 'chomp'}, 'smoothness must be one of'),
+    ({'human_robot': {'form': 'barrier'}}, 'human_robot: form must be one of'),
+    ({'human_robot': {'planar': 1}}, 'planar must be true or false'),
+    ({'solver': {'max_iterations': 2.5}}, 'max_iterations must be an integer'),
+    ({'solver': {'line_search': 'armijo'}}, "line_search must be 'strong_wolfe' or null"),
+    ({'solver': {'wall_time': float('inf')}}, 'wall_time must be finite'),
+    ({'weights': {'goal': True}}, 'goal must be a number'),
+    ([1, 2], 'expected a mapping'),
+])
+def test_bad_values(data, message):
+    with pytest.raises(ConfigError, match=message):
+        OptimizationConfig.from_dict(data, source='opt.yaml')
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ConfigError, match='cannot read'):
+        OptimizationConfig.from_yaml(tmp_path / 'none.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('weights: [')
+    with pytest.raises(ConfigError, match='not valid YAML'):
+        OptimizationConfig.from_yaml(bad)

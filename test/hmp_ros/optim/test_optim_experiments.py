@@ -1,0 +1,168 @@
+"""Experiment cores on real rollouts: goal reaching, obstacle avoidance and the
+joint human-robot crossing (with and without the joint objective)."""
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros.optim import HumanTask, MotionProblem, OptimizationConfig, RobotTask
+from hmp_ros.optim.experiments import (crossing_metrics, crossing_robot_task, interpolation_baseline,
+                                       optimize_goal, optimize_goal_obstacle, path_length,
+                                       plan_crossing)
+from hmp_ros.optim.rollouts import ConstantVelocityRollout
+from hmp_ros.resources import config_path
+from hmp_ros.robot import RobotModel
+from hmp_ros.scene import Scene, Sphere
+from hmp_ros.skeleton import KEY_POINT_INDEX
+
+torch.set_num_threads(1)
+WRIST = KEY_POINT_INDEX['rWrist']
+PELVIS = KEY_POINT_INDEX['pelvis']
+CONFIG = OptimizationConfig()
+D = torch.float64
+
+
+def unoptimised(roll, key_points, horizon, dtype=D):
+    with torch.no_grad():
+        return key_points(roll(torch.zeros(horizon, 66, dtype=dtype)))
+
+
+@pytest.mark.parametrize('horizon', [15, 30])
+def test_optimize_goal_reaches_the_hand_goal(standing_gru, key_points, horizon):
+    roll, hist = standing_gru
+    base = unoptimised(roll, key_points, horizon)
+    goal = (base[-1, WRIST] + torch.tensor([0.15, -0.2, 0.4], dtype=D)).numpy()
+    states, result = optimize_goal(roll, key_points, goal, WRIST, horizon, CONFIG,
+                                   current_state=hist[-1], dtype=D)
+    assert states.shape == (horizon, 66) and not result.fell_back
+    wrist = key_points(states)[:, WRIST]
+    assert float((wrist[-1] - torch.tensor(goal)).norm()) < 0.01
+    assert float((base[-1, WRIST] - torch.tensor(goal)).norm()) > 0.4
+
+
+def test_interpolation_baseline():
+    path = interpolation_baseline(np.array([0.0, 0.0, 1.0]), np.array([0.3, 0.0, 1.6]), 3)
+    np.testing.assert_allclose(path, [[0.1, 0, 1.2], [0.2, 0, 1.4], [0.3, 0, 1.6]])
+    t = interpolation_baseline(torch.zeros(3), torch.ones(3), 4)
+    assert torch.is_tensor(t) and t.shape == (4, 3)
+    torch.testing.assert_close(t[-1], torch.ones(3))
+
+
+def test_obstacle_objective_keeps_key_points_out(walking_gru, key_points):
+    roll, hist = walking_gru
+    horizon = 45
+    base = unoptimised(roll, key_points, horizon)
+    goal = base[-1, PELVIS].numpy()
+    # a ball on the predicted path, a little to the side
+    mid = base[horizon // 2, PELVIS].numpy()
+    scene = Scene([Sphere(mid + [0.0, 0.1, -0.2], 0.3, name='chair')])
+    g_states, g_result = optimize_goal(roll, key_points, goal, PELVIS, horizon, CONFIG, dtype=D)
+    o_states, o_result = optimize_goal_obstacle(roll, key_points, goal, PELVIS, scene, horizon,
+                                                CONFIG, current_state=hist[-1], dtype=D)
+    inside_g = scene.inside(key_points(g_states).numpy()).mean()
+    inside_o = scene.inside(key_points(o_states).numpy()).mean()
+    assert inside_g > 0.02 and inside_o <= 0.5 * inside_g
+    assert 'obstacle' in o_result.terms and not o_result.fell_back
+    assert float((key_points(o_states)[-1, PELVIS] - torch.tensor(goal)).norm()) < 0.05
+
+
+@pytest.fixture(scope='module')
+def crossing(key_points_module):
+    """A person walking 1.2 m/s along +x for 4 s and a mobile base on a collision course."""
+    key_points = key_points_module
+    horizon = 120
+    s0 = np.zeros(66)
+    s0[2] = 0.79
+    s0[5] = np.pi / 2
+    v = np.zeros(66)
+    v[0] = 0.04
+    roll = ConstantVelocityRollout(s0, v)
+    base = unoptimised(roll, key_points, horizon, torch.float32).double().numpy()
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    start_xy, goal_xy = crossing_robot_task(base[:, PELVIS], horizon, length=3.0)
+    heading = np.arctan2(*(goal_xy - start_xy)[::-1])
+    robot_start = np.array([start_xy[0], start_xy[1], heading])
+    human_goal = base[-1, PELVIS, :2]
+    runs = {joint: plan_crossing(roll, key_points, human_goal, robot, robot_start, goal_xy, horizon,
+                                 CONFIG, joint=joint, current_state=s0)
+            for joint in (False, True)}
+    return runs, robot, robot_start, goal_xy, human_goal
+
+
+@pytest.fixture(scope='module')
+def key_points_module():
+    from hmp_ros.kinematics import HumanModel
+    model = HumanModel.default()
+    return lambda states: model.torch_key_points(states)
+
+
+def test_crossing_without_joint_objective_collides(crossing):
+    runs = crossing[0]
+    plain = runs[False]
+    assert plain['collision'] and plain['min_distance'] < 0
+    assert 'human_robot' not in plain['result'].terms
+    # each agent goes straight for its goal
+    assert plain['robot_path_increase'] == pytest.approx(0.0, abs=0.01)
+    assert plain['human_goal_error'] < 0.05 and plain['robot_goal_error'] < 0.05
+
+
+def test_crossing_with_joint_objective_is_clear_and_reaches_the_goals(crossing):
+    runs, robot, robot_start, robot_goal, human_goal = crossing
+    joint = runs[True]
+    assert not joint['result'].fell_back
+    assert not joint['collision'] and joint['min_distance'] >= CONFIG.safety_distance
+    assert joint['human_goal_error'] < 0.2 and joint['robot_goal_error'] < 0.2
+    # a detour, but a small one
+    assert 0 <= joint['human_path_increase'] + joint['robot_path_increase'] < 1.0
+    assert joint['robot_trajectory'].shape == (120, 3) and joint['human_states'].shape == (120, 66)
+    # the metrics are those of the returned trajectories
+    again = crossing_metrics(joint['human_points'], joint['robot_points'], human_goal, robot_goal,
+                             0.3, robot.positions(robot_start)[0], CONFIG)
+    assert again['min_distance'] == pytest.approx(joint['min_distance'])
+    assert again['robot_path_increase'] == pytest.approx(joint['robot_path_increase'])
+
+
+def test_crossing_robot_task_meets_the_human_midway():
+    path = np.stack([np.linspace(0.04, 4.8, 120), np.zeros(120)], axis=1)
+    start, goal = crossing_robot_task(path, 120, length=3.0)
+    np.testing.assert_allclose(np.linalg.norm(goal - start), 3.0)
+    meet = start + 60 / 120 * (goal - start)
+    np.testing.assert_allclose(meet, path[59], atol=1e-12)
+    assert abs(np.dot(goal - start, path[-1] - path[0])) < 1e-9  # perpendicular
+
+
+def test_path_length():
+    pts = np.array([[1.0, 0, 5], [1.0, 2, 0]])
+    assert path_length(pts) == pytest.approx(2.0)  # x-y only
+    assert path_length(pts, start=np.array([0.0, 0.0, 0.0])) == pytest.approx(3.0)
+
+
+def test_robot_only_problem_rolls_the_human_out_once(standing_gru, key_points):
+    roll, _ = standing_gru
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    task = RobotTask(robot, [0.0, -2.0, 0.0], goal=[0.0, 2.0])
+    human = HumanTask(roll, key_points, 20)
+    problem = MotionProblem(CONFIG, human, task, optimize_human=False, dtype=D)
+    roll.calls = 0
+    result = problem.solve()
+    assert roll.calls == 1 and set(result.variables) == {'x'}
+    assert result.evaluations > 3 and not result.fell_back
+    # the straight line through the standing person is bent around them
+    clearance = crossing_metrics(result.aux['key_points'], result.aux['robot_points'], [0, 0],
+                                 [0.0, 2.0], task.radius, task.start_position(), CONFIG)
+    assert clearance['min_distance'] > CONFIG.safety_distance
+    assert clearance['robot_goal_error'] < 0.05
+
+
+def test_bad_task_inputs(standing_gru, key_points):
+    roll, _ = standing_gru
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    with pytest.raises(ValueError, match='horizon must be a positive integer'):
+        HumanTask(roll, key_points, 0)
+    with pytest.raises(ValueError, match='nq=3'):
+        RobotTask(robot, [0.0, 0.0])
+    with pytest.raises(ValueError, match='not tracked'):
+        RobotTask(robot, [0.0, 0.0, 0.0], frame='base_footprint')
+    problem = MotionProblem(CONFIG, HumanTask(roll, key_points, 10, goal=[0, 0, 1]), dtype=D)
+    with pytest.raises(ValueError, match='initial delta has shape'):
+        problem.solve({'delta': torch.zeros(5, 66, dtype=D)})
