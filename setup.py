@@ -81,6 +81,7 @@ setup(
         'console_scripts': [
             'hmp = hmp_ros.cli:main',
             'bag_player = hmp_ros_nodes.bag_player:main',
+            'predictor_node = hmp_ros_nodes.predictor_node:main',
         ],
     },
 )

@@ -1,0 +1,262 @@
+"""The predictor node over a real (local) DDS graph, with a real tiny network."""
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+import torch
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from hmp_ros import state as state_layout
+from hmp_ros.kinematics import HumanModel
+from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
+from hmp_ros.model.network import MotionNetwork, NetworkConfig
+from hmp_ros.model.normalization import Normalization
+from hmp_ros.skeleton import DEFAULT_OFFSETS, KEY_POINT_INDEX, STATE_NAMES
+from hmp_ros.synth import synthesize
+from hmp_ros_nodes.predictor_node import PredictorNode, PredictorNodeError
+from msg_adapters.joint_state import array_to_joint_state
+
+RATE = 30.0
+T0_NS = 1_000_000_000_000
+FRAME_NS = 1e9 / RATE
+
+
+@pytest.fixture(autouse=True, scope='module')
+def _one_thread():
+    torch.set_num_threads(1)
+
+
+@pytest.fixture(scope='module')
+def motion():
+    return synthesize(4.0, seed=7, rate=RATE)
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory, motion):
+    """A tiny real network (hidden 16) saved with the project's checkpoint API."""
+    expmap = state_layout.urdf_to_expmap(motion, time_axis=0)
+    windows = np.stack([expmap[i:i + 60] for i in range(0, len(expmap) - 60, 10)])
+    torch.manual_seed(1)
+    net = MotionNetwork(NetworkConfig(hidden=16, layers=2), Normalization.from_windows(windows))
+    torch.nn.init.normal_(net.out.weight, std=0.3)
+    spec = ModelSpec(net.config, net.normalization, rate=RATE, observed=30, predicted=30)
+    return save_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', net, spec)
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()
+
+
+class Harness(Node):
+    """Publishes the human's states (and a goal/description); records the node's output."""
+
+    def __init__(self, context):
+        super().__init__('hmp_test_predictor_harness', context=context)
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.states_pub = self.create_publisher(JointState, '/human/joint_states', reliable)
+        self.goal_pub = self.create_publisher(PointStamped, '/human/goal', 10)
+        self.description_pub = self.create_publisher(
+            String, '/human/robot_description',
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.lock = threading.Lock()
+        self.trajectories, self.markers, self.diagnostics = [], [], []
+        self.create_subscription(JointTrajectory, '/human/predicted_trajectory',
+                                 self._keep(self.trajectories), 10)
+        self.create_subscription(MarkerArray, '/human/predicted_key_points',
+                                 self._keep(self.markers), 10)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._keep(self.diagnostics), 50)
+
+    def _keep(self, into):
+        def callback(msg):
+            with self.lock:
+                into.append(msg)
+        return callback
+
+    def publish_state(self, stamp_ns, state):
+        self.states_pub.publish(array_to_joint_state(JointState, int(stamp_ns), state))
+
+    def latest(self, what):
+        with self.lock:
+            return what[-1] if what else None
+
+    def last_diagnostic_values(self):
+        diag = self.latest(self.diagnostics)
+        return {} if diag is None else {kv.key: kv.value for kv in diag.status[0].values}
+
+
+class Running:
+    """The harness and the predictor in one executor, spinning in a thread."""
+
+    def __init__(self, context, checkpoint, **params):
+        overrides = [Parameter('model_path', value=str(checkpoint))]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.harness = Harness(context)
+        self.node = PredictorNode(context=context, parameter_overrides=overrides)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.harness)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        deadline = time.monotonic() + 10
+        while self.harness.states_pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, 'the predictor never subscribed'
+            time.sleep(0.02)
+        return self
+
+    def __exit__(self, *exc):
+        self.executor.shutdown()
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        self.harness.destroy_node()
+
+    def stream(self, motion, start, count, period_s=0.01):
+        for i in range(start, start + count):
+            self.harness.publish_state(T0_NS + round(i * FRAME_NS), motion[i])
+            time.sleep(period_s)
+        return T0_NS + round((start + count - 1) * FRAME_NS)
+
+    def wait_for(self, condition, timeout_s=10.0):
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.02)
+        return True
+
+
+def stamp_ns(stamp):
+    return stamp.sec * 10**9 + stamp.nanosec
+
+
+def trajectory_for(harness, last_ns):
+    traj = harness.latest(harness.trajectories)
+    return traj if traj is not None and stamp_ns(traj.header.stamp) == last_ns else None
+
+
+def test_publishes_predicted_trajectory_key_points_and_diagnostics(context, checkpoint, motion):
+    with Running(context, checkpoint, rate_hz=20.0) as run:
+        run.stream(motion, 0, 20)
+        time.sleep(0.2)
+        assert run.harness.latest(run.harness.trajectories) is None  # < 1 s of history
+        assert run.harness.last_diagnostic_values().get('ready') == 'false'
+        last = run.stream(motion, 20, 25)          # 45 states in all
+        assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None), \
+            f'no trajectory for the last state; diagnostics {run.harness.last_diagnostic_values()}'
+        traj = trajectory_for(run.harness, last)
+        markers = run.harness.latest(run.harness.markers)
+        assert run.wait_for(lambda: 'predict_time_ms' in run.harness.last_diagnostic_values())
+        diag = run.harness.last_diagnostic_values()
+        prediction = run.node.last_prediction
+
+    assert list(traj.joint_names) == list(STATE_NAMES)
+    assert traj.header.frame_id == 'world'
+    assert len(traj.points) == 30
+    positions = np.array([p.positions for p in traj.points])
+    assert positions.shape == (30, 66) and np.all(np.isfinite(positions))
+    np.testing.assert_array_equal(positions, prediction.states_urdf)
+    times = np.array([stamp_ns(p.time_from_start) for p in traj.points])
+    assert abs(times[0] - FRAME_NS) <= 1
+    np.testing.assert_allclose(np.diff(times), FRAME_NS, atol=1)  # 1/30 s (ns rounding)
+    # The prediction continues the observed motion: the first frame is near the last state.
+    human = HumanModel.default()
+    jump = np.linalg.norm(human.key_points(positions[:1]) - human.key_points(motion[44:45]), axis=-1)
+    assert jump.max() < 0.2
+
+    assert len(markers.markers) == 9
+    for marker in markers.markers:
+        assert marker.type == Marker.LINE_STRIP and marker.header.frame_id == 'world'
+        assert len(marker.points) == 30
+    wrist = markers.markers[KEY_POINT_INDEX['rWrist']].points[-1]
+    np.testing.assert_allclose([wrist.x, wrist.y, wrist.z],
+                               prediction.key_points[-1, KEY_POINT_INDEX['rWrist']], atol=1e-9)
+
+    for key in ('predict_time_ms', 'solve_time_ms', 'fell_back', 'invalid_messages',
+                'dropped_duplicates', 'dropped_out_of_order'):
+        assert key in diag
+    assert diag['fell_back'] == 'false' and diag['invalid_messages'] == '0'
+    assert float(diag['predict_time_ms']) > 0
+
+
+def test_bad_messages_do_not_kill_the_node(context, checkpoint, motion):
+    with Running(context, checkpoint, horizon=12, rate_hz=20.0) as run:
+        first = run.stream(motion, 0, 35)
+        assert run.wait_for(lambda: trajectory_for(run.harness, first) is not None)
+        bad = JointState(name=['baseTransX'], position=[0.0, 1.0])       # 1 name, 2 values
+        bad.header.stamp.sec = 2000
+        run.harness.states_pub.publish(bad)
+        nan = array_to_joint_state(JointState, T0_NS + round(35 * FRAME_NS), motion[35])
+        nan.position[7] = math.nan
+        run.harness.states_pub.publish(nan)
+        run.harness.publish_state(first, motion[34])                    # duplicate stamp
+        assert run.wait_for(lambda: run.node.invalid_messages == 2)
+        last = run.stream(motion, 36, 6)
+        assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None), \
+            'the node stopped predicting after bad messages'
+        assert run.wait_for(lambda: run.harness.last_diagnostic_values().get(
+            'invalid_messages') == '2')
+        diag = run.harness.last_diagnostic_values()
+        traj = trajectory_for(run.harness, last)
+    assert diag['dropped_duplicates'] == '1'
+    assert len(traj.points) == 12
+    assert np.all(np.isfinite([p.positions for p in traj.points]))
+
+
+def test_goal_optimisation_and_robot_description(context, checkpoint, motion):
+    tall = HumanModel({j: 1.1 * np.asarray(v) for j, v in DEFAULT_OFFSETS.items()}, name='tall')
+    with Running(context, checkpoint, horizon=15, rate_hz=5.0, optimise=True) as run:
+        run.harness.description_pub.publish(String(data=tall.to_urdf()))
+        assert run.wait_for(lambda: run.node.online.human.name == 'tall')
+        run.harness.description_pub.publish(String(data='<robot name="x"/>'))  # kept: 'tall'
+        goal = PointStamped()
+        goal.header.frame_id = 'world'
+        goal.point.x, goal.point.y, goal.point.z = 0.4, -0.5, 1.3
+        run.harness.goal_pub.publish(goal)
+        assert run.wait_for(lambda: run.node.online.goal() is not None)
+        last = run.stream(motion, 0, 32)
+        assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None)
+        assert run.wait_for(lambda: run.harness.last_diagnostic_values().get('optimised')
+                            is not None)
+        diag = run.harness.last_diagnostic_values()
+        prediction = run.node.last_prediction
+    assert run.node.online.human.name == 'tall'
+    assert prediction.optimised and diag['optimised'] == 'true' and 'solver_status' in diag
+    assert float(diag['solve_time_ms']) > 0
+
+
+def test_startup_errors(context, checkpoint, tmp_path):
+    with pytest.raises(PredictorNodeError, match='not found'):
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(tmp_path / 'missing.safetensors'))])
+    broken = tmp_path / 'broken.safetensors'
+    broken.write_bytes(b'not a checkpoint')
+    with pytest.raises(PredictorNodeError, match='cannot load model'):
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(broken))])
+    with pytest.raises(PredictorNodeError, match='key point'):
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(checkpoint)),
+            Parameter('goal_key_point', value='nose')])
+    with pytest.raises(InvalidParameterValueException):
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(checkpoint)), Parameter('horizon', value=121)])
