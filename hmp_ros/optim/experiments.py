@@ -90,6 +90,13 @@ def interpolation_baseline(wrist_start, goal, horizon: int):
     return torch.as_tensor(path, dtype=wrist_start.dtype) if is_tensor else path
 
 
+def collision_fraction(key_points, scene: Scene) -> float:
+    """Fraction of the key-point positions (..., 3) strictly inside the scene's obstacles."""
+    pts = np.asarray(key_points.detach().cpu() if torch.is_tensor(key_points) else key_points,
+                     dtype=np.float64).reshape(-1, 3)
+    return float(scene.inside(pts).mean()) if len(scene) else 0.0
+
+
 def path_length(points: np.ndarray, start: Optional[np.ndarray] = None) -> float:
     """Length of the x-y polyline through ``points`` (T, 2+), from ``start`` if given."""
     pts = np.asarray(points, dtype=np.float64)[:, :2]
@@ -141,9 +148,14 @@ def plan_crossing(rollout: Rollout, key_points_fn: KeyPointsFn, human_goal, robo
     from delta = 0 and the robot's straight line. ``robot_start`` is the
     robot's configuration (nq,).
 
+    ``scene`` adds the obstacle terms for both agents (c_o, c_Ro).
+
     Returns a dict with ``human_states`` (T, 66), ``human_points`` (T, 9, 3),
     ``robot_trajectory`` (T, nq), ``robot_points`` (T, 3), ``robot_initial``
-    (the straight line), ``result`` (SolveResult) and the metrics (metres):
+    (the straight line), ``result`` (SolveResult), with a scene
+    ``robot_scene_clearance`` (FCL distance of the robot bodies to the
+    obstacles, min over steps) and ``human_collision_fraction``, and the
+    metrics (metres):
 
     * ``min_distance``: min over steps and the 9 human key points of their
       distance (x-y when ``config.human_robot.planar``) to the robot frame,
@@ -171,9 +183,13 @@ def plan_crossing(rollout: Rollout, key_points_fn: KeyPointsFn, human_goal, robo
     metrics = crossing_metrics(points, robot_points, human_goal, robot_goal, task.radius,
                                task.start_position(), config,
                                None if start_points is None else start_points.double().numpy())
-    return {'human_states': states, 'human_points': points, 'robot_trajectory': x,
-            'robot_points': robot_points, 'robot_initial': task.straight_line(horizon),
-            'result': result, **metrics}
+    out = {'human_states': states, 'human_points': points, 'robot_trajectory': x,
+           'robot_points': robot_points, 'robot_initial': task.straight_line(horizon),
+           'result': result, **metrics}
+    if scene is not None and len(scene):
+        out['robot_scene_clearance'] = float(robot.trajectory_clearance(x, scene).min())
+        out['human_collision_fraction'] = collision_fraction(points, scene)
+    return out
 
 
 def crossing_metrics(human_points, robot_points, human_goal, robot_goal, robot_radius: float,

@@ -162,9 +162,6 @@ class MotionProblem:
             out['x'] = self.straight_line()
         return out
 
-    def fallback(self) -> Variables:
-        return self.initial()
-
     # -------------------------------------------------------------- evaluation
     def _human(self, delta: Optional[torch.Tensor]) -> Dict[str, torch.Tensor]:
         if delta is None:
@@ -238,20 +235,27 @@ class MotionProblem:
 
     __call__ = evaluate
 
-    def solve(self, init: Optional[Variables] = None) -> SolveResult:
-        """Optimise from ``init`` (e.g. a warm start; default the unoptimised
-        variables), falling back to the unoptimised ones if the guard trips."""
-        fallback = self.fallback()
-        if init is None:
-            init = fallback
-        else:
-            init = dict(init)
-            for k, v in fallback.items():
-                if k not in init:
-                    init[k] = v
-                elif tuple(init[k].shape) != tuple(v.shape):
-                    raise ValueError(f'initial {k} has shape {tuple(init[k].shape)}, '
+    def _complete(self, given: Optional[Variables], what: str) -> Variables:
+        """``given`` checked against the problem's variables; missing ones unoptimised."""
+        base = self.initial()
+        if given is None:
+            return base
+        out = {}
+        for k, v in base.items():
+            if k in given:
+                g = torch.as_tensor(given[k])
+                if tuple(g.shape) != tuple(v.shape):
+                    raise ValueError(f'{what} {k} has shape {tuple(g.shape)}, '
                                      f'the problem needs {tuple(v.shape)}')
-                init[k] = init[k].to(self.dtype)
-            init = {k: init[k] for k in fallback}
-        return solve(self.evaluate, init, fallback, self.config.solver)
+                v = g.detach().to(self.dtype)
+            out[k] = v
+        return out
+
+    def solve(self, init: Optional[Variables] = None,
+              fallback: Optional[Variables] = None) -> SolveResult:
+        """Optimise from ``init`` (e.g. a warm start; default the unoptimised
+        variables). If the guard trips, ``fallback`` is returned: by default the
+        unoptimised variables (delta = 0, the robot's straight line); pass e.g.
+        the previous robot plan to keep it instead."""
+        return solve(self.evaluate, self._complete(init, 'initial'),
+                     self._complete(fallback, 'fallback'), self.config.solver)

@@ -156,7 +156,7 @@ def solve(objective: Callable[[Variables], Any], init: Mapping[str, torch.Tensor
         optimizer.step(closure)
     except _Stop as stop:
         status, reason = stop.status, stop.reason
-    state = optimizer.state[optimizer._params[0]]
+    state = optimizer.state[optimizer.param_groups[0]['params'][0]]
     iterations = int(state.get('n_iter', 0))
     cost_initial = first_value[0]
     if not records and status is None:  # pragma: no cover - LBFGS always evaluates once

@@ -82,7 +82,7 @@ def _parse_collisions(urdf: str) -> Tuple[List[CollisionBody], List[str]]:
 class RobotModel:
     """A URDF robot: frame positions, Jacobians and collision bodies."""
 
-    def __init__(self, model, urdf: str, frames: Sequence[str]):
+    def __init__(self, model, urdf: str, frames: Optional[Sequence[str]] = None):
         pin = _import_pinocchio()
         self._pin = pin
         self.model = model
@@ -92,6 +92,12 @@ class RobotModel:
             raise ValueError(
                 f'robot {model.name!r} has nq={model.nq} != nv={model.nv} (a continuous or '
                 'free-flyer joint); trajectories are additive in q, so use revolute/prismatic joints')
+        self.collision_bodies, self.skipped_collisions = _parse_collisions(urdf)
+        if frames is None:
+            # Default: the links that have collision bodies (the mobile base: its body),
+            # else the last frame of the model (an arm's tip).
+            frames = list(dict.fromkeys(b.link for b in self.collision_bodies)) \
+                or [model.frames[len(model.frames) - 1].name]
         if not frames:
             raise ValueError('name at least one frame to track')
         missing = [f for f in frames if not model.existFrame(f)]
@@ -100,7 +106,6 @@ class RobotModel:
             raise ValueError(f'robot {model.name!r} has no frames {missing}; it has {known}')
         self.frames: Tuple[str, ...] = tuple(frames)
         self.frame_ids: Tuple[int, ...] = tuple(model.getFrameId(f) for f in frames)
-        self.collision_bodies, self.skipped_collisions = _parse_collisions(urdf)
         for body in self.collision_bodies:
             if not model.existFrame(body.link, pin.FrameType.BODY):
                 raise ValueError(f'collision body of unknown link {body.link!r}')
@@ -108,8 +113,10 @@ class RobotModel:
 
     # ----------------------------------------------------------------- loading
     @classmethod
-    def from_urdf(cls, urdf: Union[str, Path], frames: Sequence[str]) -> 'RobotModel':
-        """Load from a URDF file path or URDF XML text; ``frames`` are tracked."""
+    def from_urdf(cls, urdf: Union[str, Path], frames: Optional[Sequence[str]] = None
+                  ) -> 'RobotModel':
+        """Load from a URDF file path or URDF XML text; ``frames`` are tracked
+        (default: the links with collision bodies, else the last frame)."""
         pin = _import_pinocchio()
         text = str(urdf)
         if '<robot' not in text:
@@ -220,6 +227,12 @@ class RobotModel:
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(dims), err)
             q = np.clip(q + step, self.lower_limits, self.upper_limits)
         return q
+
+    def configuration_at(self, target: Sequence[float], frame: Optional[str] = None,
+                         q0=None) -> np.ndarray:
+        """A configuration placing ``frame`` (default the first tracked) at ``target``
+        (x-y or x-y-z), from ``q0`` (default the neutral one); see :meth:`inverse_kinematics`."""
+        return self.inverse_kinematics(frame or self.frames[0], target, q0)
 
     # --------------------------------------------------------------- collision
     def collision_primitives(self, q) -> List[Primitive]:

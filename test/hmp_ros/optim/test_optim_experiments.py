@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from hmp_ros.optim import HumanTask, MotionProblem, OptimizationConfig, RobotTask
-from hmp_ros.optim.experiments import (crossing_metrics, crossing_robot_task, interpolation_baseline,
+from hmp_ros.optim.experiments import (collision_fraction, crossing_metrics, crossing_robot_task,
+                                       interpolation_baseline,
                                        optimize_goal, optimize_goal_obstacle, path_length,
                                        plan_crossing)
 from hmp_ros.optim.rollouts import ConstantVelocityRollout
@@ -59,8 +60,8 @@ def test_obstacle_objective_keeps_key_points_out(walking_gru, key_points):
     g_states, g_result = optimize_goal(roll, key_points, goal, PELVIS, horizon, CONFIG, dtype=D)
     o_states, o_result = optimize_goal_obstacle(roll, key_points, goal, PELVIS, scene, horizon,
                                                 CONFIG, current_state=hist[-1], dtype=D)
-    inside_g = scene.inside(key_points(g_states).numpy()).mean()
-    inside_o = scene.inside(key_points(o_states).numpy()).mean()
+    inside_g = collision_fraction(key_points(g_states), scene)
+    inside_o = collision_fraction(key_points(o_states), scene)
     assert inside_g > 0.02 and inside_o <= 0.5 * inside_g
     assert 'obstacle' in o_result.terms and not o_result.fell_back
     assert float((key_points(o_states)[-1, PELVIS] - torch.tensor(goal)).norm()) < 0.05
@@ -166,3 +167,35 @@ def test_bad_task_inputs(standing_gru, key_points):
     problem = MotionProblem(CONFIG, HumanTask(roll, key_points, 10, goal=[0, 0, 1]), dtype=D)
     with pytest.raises(ValueError, match='initial delta has shape'):
         problem.solve({'delta': torch.zeros(5, 66, dtype=D)})
+
+
+def test_robot_obstacle_term_clears_the_robot_body_by_fcl(standing_gru, key_points):
+    roll, _ = standing_gru
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'))
+    scene = Scene([Sphere([4.0, 0.1, 0.6], 0.4, name='bin')])
+    task = RobotTask(robot, [2.0, 0.0, 0.0], goal=[6.0, 0.0])  # straight through the bin
+    human = HumanTask(roll, key_points, 40)  # far away; only fixes the horizon here
+    problem = MotionProblem(CONFIG, human, task, scene=scene, optimize_human=False, dtype=D)
+    straight = problem.initial()['x'].numpy()
+    assert robot.trajectory_clearance(straight, scene).min() < 0
+    result = problem.solve()
+    assert 'robot_obstacle' in result.terms and not result.fell_back
+    x = result.variables['x'].numpy()
+    assert robot.trajectory_clearance(x, scene).min() > 0  # exact cylinder-sphere distance
+    np.testing.assert_allclose(robot.positions(x[-1])[0, :2], [6.0, 0.0], atol=0.05)
+
+
+def test_guard_keeps_a_given_previous_robot_plan(standing_gru, key_points):
+    roll, _ = standing_gru
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'))
+    scene = Scene([Sphere([2.0, 0.0, 0.6], 1.0, name='ball')])  # the robot starts inside it
+    task = RobotTask(robot, [2.0, 0.0, 0.0], goal=[5.0, 0.0])
+    cfg = CONFIG.replace(alpha=500.0)  # exp(-alpha SDF) overflows float32 in there
+    problem = MotionProblem(cfg, HumanTask(roll, key_points, 10), task, scene=scene,
+                            optimize_human=False, dtype=torch.float32)
+    previous = torch.tensor([[2.0, -0.1 * t, 0.0] for t in range(1, 11)])
+    result = problem.solve(fallback={'x': previous})
+    assert result.fell_back and 'non-finite' in result.reason
+    assert torch.equal(result.variables['x'], previous)
+    with pytest.raises(ValueError, match='fallback x has shape'):
+        problem.solve(fallback={'x': previous[:3]})

@@ -116,6 +116,15 @@ def test_arm_collision_bodies_follow_the_links(arm):
     np.testing.assert_allclose(bodies['upper_arm_collision_0'].center, [0.15, 0, 0.25], atol=1e-12)
 
 
+def test_default_frames_and_configuration_at():
+    base = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'))
+    assert base.frames == ('body',)
+    np.testing.assert_allclose(base.configuration_at([1.5, -0.5]), [1.5, -0.5, 0.0], atol=1e-9)
+    arm = RobotModel.from_urdf(config_path('robot_arm.urdf').read_text().replace(
+        '<collision>', '<!--').replace('</collision>', '-->'))
+    assert arm.frames == ('ee',) and not arm.collision_bodies
+
+
 def test_errors(tmp_path):
     path = config_path('robot_mobile_base.urdf')
     with pytest.raises(ValueError, match=r"no frames \['hand'\]"):
