@@ -305,12 +305,14 @@ class PredictorNode(Node):
 
     def _publish_diagnostics(self, now_ns: int, prediction: Optional[Prediction], message: str,
                              error: bool = False) -> None:
+        """Counters, and the timings of ``prediction`` (else the last one made)."""
         stats = self._online.stats()
+        latest = prediction if prediction is not None else self.last_prediction
         status = DiagnosticStatus(name='hmp_predictor: prediction', hardware_id='hmp_predictor',
                                   message=message)
         if error:
             status.level = DiagnosticStatus.ERROR
-        elif prediction is not None and prediction.fell_back:
+        elif latest is not None and latest.fell_back:
             status.level = DiagnosticStatus.WARN
         else:
             status.level = DiagnosticStatus.OK
@@ -326,18 +328,19 @@ class PredictorNode(Node):
             'horizon': self._online.horizon,
             'optimise': self._online.optimise,
         }
-        if prediction is not None:
+        if latest is not None:
             values.update({
-                'predict_time_ms': f'{prediction.predict_time * 1e3:.3f}',
-                'solve_time_ms': f'{prediction.solve_time * 1e3:.3f}',
-                'optimised': prediction.optimised,
-                'fell_back': prediction.fell_back,
-                'warm_started': prediction.warm_started,
-                'age_ms': f'{prediction.age * 1e3:.1f}',
+                'last_prediction_stamp_ns': latest.last_stamp_ns,
+                'predict_time_ms': f'{latest.predict_time * 1e3:.3f}',
+                'solve_time_ms': f'{latest.solve_time * 1e3:.3f}',
+                'optimised': latest.optimised,
+                'fell_back': latest.fell_back,
+                'warm_started': latest.warm_started,
+                'age_ms': f'{latest.age * 1e3:.1f}',
             })
-            if prediction.solver is not None:
-                values['solver_status'] = prediction.solver['status']
-                values['solver_iterations'] = prediction.solver['iterations']
+            if latest.solver is not None:
+                values['solver_status'] = latest.solver['status']
+                values['solver_iterations'] = latest.solver['iterations']
         status.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
                          for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

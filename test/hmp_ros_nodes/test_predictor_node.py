@@ -1,8 +1,12 @@
 """The predictor node over a real (local) DDS graph, with a real tiny network."""
 
 import math
+import os
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,10 +29,14 @@ from hmp_ros.kinematics import HumanModel
 from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
 from hmp_ros.model.network import MotionNetwork, NetworkConfig
 from hmp_ros.model.normalization import Normalization
+from hmp_ros.scene.primitives import Scene, Sphere
 from hmp_ros.skeleton import DEFAULT_OFFSETS, KEY_POINT_INDEX, STATE_NAMES
 from hmp_ros.synth import synthesize
 from hmp_ros_nodes.predictor_node import PredictorNode, PredictorNodeError
 from msg_adapters.joint_state import array_to_joint_state
+from msg_adapters.markers import markers_from_scene
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 RATE = 30.0
 T0_NS = 1_000_000_000_000
@@ -73,6 +81,7 @@ class Harness(Node):
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.states_pub = self.create_publisher(JointState, '/human/joint_states', reliable)
         self.goal_pub = self.create_publisher(PointStamped, '/human/goal', 10)
+        self.obstacles_pub = self.create_publisher(MarkerArray, '/scene/obstacles', 10)
         self.description_pub = self.create_publisher(
             String, '/human/robot_description',
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -159,13 +168,14 @@ def test_publishes_predicted_trajectory_key_points_and_diagnostics(context, chec
         run.stream(motion, 0, 20)
         time.sleep(0.2)
         assert run.harness.latest(run.harness.trajectories) is None  # < 1 s of history
-        assert run.harness.last_diagnostic_values().get('ready') == 'false'
+        assert run.wait_for(lambda: run.harness.last_diagnostic_values().get('ready') == 'false')
         last = run.stream(motion, 20, 25)          # 45 states in all
         assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None), \
             f'no trajectory for the last state; diagnostics {run.harness.last_diagnostic_values()}'
         traj = trajectory_for(run.harness, last)
         markers = run.harness.latest(run.harness.markers)
-        assert run.wait_for(lambda: 'predict_time_ms' in run.harness.last_diagnostic_values())
+        assert run.wait_for(lambda: run.harness.last_diagnostic_values().get(
+            'last_prediction_stamp_ns') == str(last))
         diag = run.harness.last_diagnostic_values()
         prediction = run.node.last_prediction
 
@@ -233,13 +243,17 @@ def test_goal_optimisation_and_robot_description(context, checkpoint, motion):
         goal.point.x, goal.point.y, goal.point.z = 0.4, -0.5, 1.3
         run.harness.goal_pub.publish(goal)
         assert run.wait_for(lambda: run.node.online.goal() is not None)
+        run.harness.obstacles_pub.publish(markers_from_scene(
+            Scene([Sphere([2.0, 2.0, 1.0], 0.3)]), MarkerArray, Marker))
+        assert run.wait_for(lambda: run.node.online.scene is not None)
         last = run.stream(motion, 0, 32)
         assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None)
-        assert run.wait_for(lambda: run.harness.last_diagnostic_values().get('optimised')
-                            is not None)
+        assert run.wait_for(lambda: run.harness.last_diagnostic_values().get(
+            'last_prediction_stamp_ns') == str(last))
         diag = run.harness.last_diagnostic_values()
         prediction = run.node.last_prediction
     assert run.node.online.human.name == 'tall'
+    assert len(run.node.online.scene) == 1
     assert prediction.optimised and diag['optimised'] == 'true' and 'solver_status' in diag
     assert float(diag['solve_time_ms']) > 0
 
@@ -260,3 +274,14 @@ def test_startup_errors(context, checkpoint, tmp_path):
     with pytest.raises(InvalidParameterValueException):
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)), Parameter('horizon', value=121)])
+
+
+def test_main_exits_nonzero_without_a_model(tmp_path):
+    env = dict(os.environ)  # carries the conftest's local-only ROS settings
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO_ROOT), env.get('PYTHONPATH')]))
+    missing = tmp_path / 'nothing.safetensors'
+    proc = subprocess.run([sys.executable, '-m', 'hmp_ros_nodes.predictor_node', '--ros-args',
+                           '-p', f'model_path:={missing}'], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1, proc.stderr
+    assert 'hmp_predictor: error' in proc.stderr and 'nothing.safetensors' in proc.stderr
