@@ -38,6 +38,28 @@ def _import_pinocchio():
     return pinocchio
 
 
+def forward_kinematics(states: torch.Tensor, offsets: torch.Tensor,
+                       representation: str = 'expmap') -> torch.Tensor:
+    """(..., 66) states and (..., 20, 3) offsets -> (..., 21, 3) positions.
+
+    ``offsets`` broadcasts against the states' leading dimensions, so a batch
+    of different subjects is one call: states (B, T, 66), offsets (B, 1, 20, 3).
+    """
+    base_pos, rot = state_layout.rotation_matrices(states, representation)
+    frames = [rot[..., 0, :, :]]
+    positions = [base_pos]
+    for i, parent in enumerate(_PARENT_INDEX):
+        parent_rot = frames[parent]
+        positions.append(positions[parent] + (parent_rot @ offsets[..., i, :, None])[..., 0])
+        frames.append(parent_rot @ rot[..., i + 1, :, :])
+    return torch.stack(positions, dim=-2)
+
+
+def key_points_from_positions(positions: torch.Tensor) -> torch.Tensor:
+    """(..., 21, 3) joint positions -> (..., 9, 3) key points."""
+    return positions[..., list(_KEY_INDEX), :]
+
+
 class HumanModel:
     """A human of given segment offsets (metres, parent frame, zero pose)."""
 
@@ -127,20 +149,12 @@ class HumanModel:
     def torch_joint_positions(self, states: torch.Tensor, representation: str = 'expmap'
                               ) -> torch.Tensor:
         """(..., 66) -> (..., 21, 3): base origin, then the 20 joints in JOINTS order."""
-        base_pos, rot = state_layout.rotation_matrices(states, representation)
-        offsets = self._offsets_for(states)
-        frames = [rot[..., 0, :, :]]
-        positions = [base_pos]
-        for i, parent in enumerate(_PARENT_INDEX):
-            parent_rot = frames[parent]
-            positions.append(positions[parent] + (parent_rot @ offsets[i].unsqueeze(-1))[..., 0])
-            frames.append(parent_rot @ rot[..., i + 1, :, :])
-        return torch.stack(positions, dim=-2)
+        return forward_kinematics(states, self._offsets_for(states), representation)
 
     def torch_key_points(self, states: torch.Tensor, representation: str = 'expmap'
                          ) -> torch.Tensor:
         """(..., 66) -> (..., 9, 3) key points in :data:`KEY_POINTS` order."""
-        return self.torch_joint_positions(states, representation)[..., list(_KEY_INDEX), :]
+        return key_points_from_positions(self.torch_joint_positions(states, representation))
 
     def key_points(self, states) -> np.ndarray:
         """URDF joint values (N, 66) -> (N, 9, 3) world key points in metres."""

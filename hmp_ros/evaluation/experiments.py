@@ -142,8 +142,37 @@ def _base(name: str, horizons_ms, windows: Sequence[Window]) -> Dict[str, Any]:
 
 
 # ------------------------------------------------------------ experiments
+BATCH = 64   # windows optimised together (see hmp_ros.optim.batch)
+
+
+def _optimise(predictor, windows: Sequence[Window], horizon: int, config, goals, goal_index,
+              scenes=None, init=None):
+    """Optimised states (list of (T, 66)), deltas and per-batch solver summaries."""
+    from ..optim.batch import BatchHumanProblem, batch_key_points, chunks
+
+    states, deltas, runs = [], [], []
+    for part in chunks(len(windows), BATCH):
+        group = windows[part]
+        history = torch.as_tensor(np.stack([w.observed for w in group]), dtype=torch.float64)
+
+        def rollout(delta, history=history):
+            return predictor.predict(history, horizon, delta)
+
+        problem = BatchHumanProblem(
+            config, rollout, batch_key_points(np.stack([w.motion.model.offset_array for w in group])),
+            horizon, np.asarray(goals)[part], np.asarray(goal_index)[part],
+            start_points=np.stack([w.last_points for w in group]),
+            scenes=None if scenes is None else scenes[part],
+            dtype=torch.float64)
+        result = problem.solve(None if init is None else init[part])
+        states += list(result.states.numpy())
+        deltas.append(result.delta)
+        runs.append(result)
+    return states, torch.cat(deltas), runs
+
+
 def reaching(predictor, motions, config, max_windows=None) -> Tuple[Dict, Dict]:
-    from ..optim.experiments import interpolation_baseline, optimize_goal
+    from ..optim.experiments import interpolation_baseline
 
     horizon = 30
     windows = _limit(reaching_windows(motions, horizon), max_windows)
@@ -151,19 +180,14 @@ def reaching(predictor, motions, config, max_windows=None) -> Tuple[Dict, Dict]:
         raise ValueError('reaching needs raise-up-* clips with a raise (none in the data)')
     network = _network(predictor, windows, horizon)
     zero = baselines.zero_velocity(np.stack([w.observed for w in windows]), horizon)
-    optimised, interpolation, status = [], [], []
-    for window in _progress(windows, 'reaching'):
-        index = KEY_POINT_INDEX[window.wrist]
-        goal = window.truth_points[-1, index]
-        states, result = optimize_goal(_rollout(predictor, window, horizon),
-                                       window.key_points_fn(), goal, index, horizon, config,
-                                       current_state=window.observed[-1], dtype=torch.float64)
-        optimised.append(states.detach().double().numpy())
-        status.append(result)
-        line = np.asarray(interpolation_baseline(window.last_points[index], goal, horizon))
+    index = np.array([KEY_POINT_INDEX[w.wrist] for w in windows])
+    goals = np.stack([w.truth_points[-1, i] for w, i in zip(windows, index)])
+    optimised, _, runs = _optimise(predictor, windows, horizon, config, goals, index)
+    interpolation = []
+    for window, i, goal in zip(windows, index, goals):
         # Only the wrist is interpolated; the other key points are not scored.
         points = np.full_like(window.truth_points, np.nan)
-        points[:, index] = line
+        points[:, i] = interpolation_baseline(window.last_points[i], goal, horizon)
         interpolation.append(points)
     points = {'zero_velocity': [window.points(z) for window, z in zip(windows, zero)],
               'network': [w.points(s) for w, s in zip(windows, network)],
@@ -172,7 +196,7 @@ def reaching(predictor, motions, config, max_windows=None) -> Tuple[Dict, Dict]:
     report = _base('reaching', REACHING_HORIZONS_MS, windows)
     report['methods'] = _scores(windows, points, horizon_frames(REACHING_HORIZONS_MS, 30.0),
                                 {'interpolation': ('wrist',)})
-    report['solver'] = _solver_summary(status)
+    report['solver'] = _solver_summary(runs, len(windows))
     return report, {'windows': windows, 'points': points}
 
 
@@ -189,40 +213,30 @@ def _obstacle_for(window: Window, predicted_points: np.ndarray):
 
 
 def obstacle(predictor, motions, config, max_windows=None, stride=45) -> Tuple[Dict, Dict]:
-    from ..optim.experiments import optimize_goal, optimize_goal_obstacle
     from ..scene.primitives import Scene, Sphere
 
     horizon = 60
     windows = _limit(walking_windows(motions, horizon, stride), max_windows)
     if not windows:
         raise ValueError('obstacle needs walk / walk-turn clips of at least 3 s')
-    network = _network(predictor, windows, horizon)
     pelvis = KEY_POINT_INDEX['pelvis']
-    kept, scenes, status, placements = [], [], [], []
-    points = {'network': [], 'optimized_goal': [], 'optimized_goal_obstacle': []}
-    for window, net in zip(_progress(windows, 'obstacle'), network):
-        goal = window.truth_points[-1, pelvis]
-        rollout = _rollout(predictor, window, horizon)
-        states_g, result_g = optimize_goal(rollout, window.key_points_fn(), goal, pelvis,
-                                           horizon, config, current_state=window.observed[-1],
-                                           dtype=torch.float64)
-        points_g = window.points(states_g.detach().double().numpy())
-        placed = _obstacle_for(window, points_g)
-        if placed is None:
-            continue
-        scene = Scene([Sphere(center=placed[0], radius=placed[1])])
-        placements.append((window, {'center': placed[0].tolist(), 'radius': placed[1]}))
-        states_o, result_o = optimize_goal_obstacle(
-            rollout, window.key_points_fn(), goal, pelvis, scene, horizon, config,
-            current_state=window.observed[-1], init=result_g.variables, dtype=torch.float64)
-        kept.append(window)
-        scenes.append(scene)
-        status += [result_g, result_o]
-        points['network'].append(window.points(net))
-        points['optimized_goal'].append(points_g)
-        points['optimized_goal_obstacle'].append(window.points(states_o.detach().double().numpy()))
-    if not kept:
+    goals = np.stack([w.truth_points[-1, pelvis] for w in windows])
+    index = np.full(len(windows), pelvis)
+    goal_only, goal_delta, runs = _optimise(predictor, windows, horizon, config, goals, index)
+    goal_points = [w.points(s) for w, s in zip(windows, goal_only)]
+    placed = [_obstacle_for(w, p) for w, p in zip(windows, goal_points)]
+    keep = [i for i, p in enumerate(placed) if p is not None]
+    if not keep:
         raise ValueError('no window left room for an obstacle beside the ground truth')
+    kept = [windows[i] for i in keep]
+    scenes = np.empty(len(keep), dtype=object)
+    scenes[:] = [Scene([Sphere(center=placed[i][0], radius=placed[i][1])]) for i in keep]
+    with_obstacle, _, runs_o = _optimise(predictor, kept, horizon, config, goals[keep],
+                                         index[keep], scenes=scenes, init=goal_delta[keep])
+    network = _network(predictor, kept, horizon)
+    points = {'network': [w.points(s) for w, s in zip(kept, network)],
+              'optimized_goal': [goal_points[i] for i in keep],
+              'optimized_goal_obstacle': [w.points(s) for w, s in zip(kept, with_obstacle)]}
     report = _base('obstacle', OBSTACLE_HORIZONS_MS, kept)
     report['methods'] = _scores(kept, points, horizon_frames(OBSTACLE_HORIZONS_MS, 30.0),
                                 {name: ('body',) for name in points})
@@ -231,9 +245,10 @@ def obstacle(predictor, motions, config, max_windows=None, stride=45) -> Tuple[D
         for name, pts in points.items()}
     report['windows_without_room'] = len(windows) - len(kept)
     report['obstacle'] = {'margin_m': OBSTACLE_MARGIN, 'radius_m': list(OBSTACLE_RADIUS),
-                          'spheres': [sphere for _, sphere in placements]}
-    report['solver'] = _solver_summary(status)
-    return report, {'windows': kept, 'points': points, 'scenes': scenes}
+                          'spheres': [{'center': placed[i][0].tolist(), 'radius': placed[i][1]}
+                                      for i in keep]}
+    report['solver'] = _solver_summary(runs + runs_o, len(windows) + len(kept))
+    return report, {'windows': kept, 'points': points, 'scenes': list(scenes)}
 
 
 def _inside(scene, points: np.ndarray) -> float:
@@ -252,19 +267,19 @@ def crossing(predictor, motions, config, max_windows=None) -> Tuple[Dict, Dict]:
                                      first=OBSERVED), max_windows)
     if not windows:
         raise ValueError('crossing needs walk clips of at least 6 s')
-    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'))
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
     pelvis = KEY_POINT_INDEX['pelvis']
     results = {'with_joint': [], 'without_joint': []}
     trajectories = []
     for window in _progress(windows, 'crossing'):
         goal = window.truth_points[-1, pelvis, :2]
         start_xy, goal_xy = crossing_robot_task(window.truth_points[:, pelvis], horizon)
+        heading = np.arctan2(*(goal_xy - start_xy)[::-1])
+        robot_start = np.array([start_xy[0], start_xy[1], heading])   # x, y, yaw
         rollout = _rollout(predictor, window, horizon)
         record = {'window': window, 'robot_start': start_xy, 'robot_goal': goal_xy}
         for key, joint in (('without_joint', False), ('with_joint', True)):
-            out = plan_crossing(rollout, window.key_points_fn(), goal, robot,
-                                robot.configuration_at(start_xy) if hasattr(robot, 'configuration_at')
-                                else np.array([start_xy[0], start_xy[1], 0.0]),
+            out = plan_crossing(rollout, window.key_points_fn(), goal, robot, robot_start,
                                 goal_xy, horizon, config, joint=joint,
                                 current_state=window.observed[-1], dtype=torch.float64)
             results[key].append(out)
@@ -292,13 +307,15 @@ def _crossing_summary(results: List[Dict]) -> Dict[str, Any]:
     return summary
 
 
-def _solver_summary(results) -> Dict[str, Any]:
+def _solver_summary(results, windows: Optional[int] = None) -> Dict[str, Any]:
+    """Solver statistics; ``results`` are SolveResults or BatchResults."""
     if not results:
         return {}
-    return {'runs': len(results),
-            'fell_back': int(sum(bool(r.fell_back) for r in results)),
+    fell_back = sum(int(np.sum(r.fell_back)) for r in results)
+    return {'solves': len(results), 'windows': windows if windows is not None else len(results),
+            'windows_fell_back': fell_back,
             'mean_iterations': float(np.mean([r.iterations for r in results])),
-            'mean_wall_time_s': float(np.mean([r.wall_time for r in results]))}
+            'total_wall_time_s': float(np.sum([r.wall_time for r in results]))}
 
 
 EXPERIMENTS = {'reaching': reaching, 'obstacle': obstacle, 'crossing': crossing}
