@@ -25,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -356,7 +357,7 @@ def main(args: Optional[List[str]] = None) -> int:
         node = PredictorNode()
         rclpy.spin(node)
         return 0
-    except PredictorNodeError as err:
+    except (PredictorNodeError, InvalidParameterValueException) as err:
         print(f'hmp_predictor: error: {err}', file=sys.stderr)
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
