@@ -1,0 +1,108 @@
+"""The optimising experiments end to end on real test-split clips.
+
+The network is a small one with random weights (accuracy is the
+benchmark's business, not a unit test's); what is checked here is the
+protocol: windows, goals, obstacles, the report and its invariants.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros.cli import main
+from hmp_ros.dataset import load_motions
+from hmp_ros.evaluation.experiments import ONSET_RISE, OBSERVED, reaching_windows
+from hmp_ros.model import MotionNetwork, NetworkConfig, Normalization
+from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
+from hmp_ros.skeleton import KEY_POINT_INDEX
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory, test_split_clips):
+    motions = load_motions(test_split_clips[:4], cache_dir=tmp_path_factory.mktemp('c'),
+                           progress=False)
+    windows = np.concatenate([m.expmap[None, :60] for m in motions if len(m) >= 60])
+    torch.manual_seed(0)
+    net = MotionNetwork(NetworkConfig(16, 1), Normalization.from_windows(windows))
+    path = tmp_path_factory.mktemp('model') / 'tiny.safetensors'
+    return save_checkpoint(path, net, ModelSpec(net.config, net.normalization))
+
+
+@pytest.fixture(scope='module')
+def quick_config(tmp_path_factory):
+    path = tmp_path_factory.mktemp('cfg') / 'optimization.yaml'
+    path.write_text('solver:\n  max_iterations: 25\n')
+    return path
+
+
+def _run(tmp_path, experiment, clips, checkpoint, config, *extra):
+    out = tmp_path / experiment
+    code = main(['evaluate', '--experiment', experiment, '--data', *map(str, clips),
+                 '--split', 'all', '--model', str(checkpoint), '--config', str(config),
+                 '--out', str(out), '--cache-dir', str(tmp_path / 'cache'), *extra])
+    assert code == 0
+    return out, json.loads((out / 'report.json').read_text())
+
+
+def test_reaching_windows_end_at_the_raise_onset(test_split_clips, tmp_path):
+    raises = [c for c in test_split_clips if 'raise-up' in c.name]
+    motions = load_motions(raises, cache_dir=tmp_path, progress=False)
+    windows = reaching_windows(motions)
+    assert len(windows) == len(raises)
+    for window in windows:
+        wrist = KEY_POINT_INDEX[window.wrist]
+        rest = window.motion.model.key_points(window.motion.states[:1])[0, wrist, 2]
+        # The last observed frame is the first one 5 cm above the rest height.
+        assert window.last_points[wrist, 2] > rest + ONSET_RISE
+        assert window.points(window.observed[-2:-1])[0, wrist, 2] <= rest + ONSET_RISE + 1e-9
+        assert window.observed.shape == (OBSERVED, 66) and window.future.shape == (30, 66)
+    assert {w.wrist for w in windows} == {'lWrist', 'rWrist'}
+
+
+def test_reaching_report(tmp_path, test_split_clips, checkpoint, quick_config):
+    raises = [c for c in test_split_clips if 'raise-up' in c.name]
+    out, report = _run(tmp_path, 'reaching', raises, checkpoint, quick_config)
+    methods = report['methods']
+    assert set(methods) == {'zero_velocity', 'network', 'optimized_goal', 'interpolation'}
+    assert 'body' not in methods['interpolation']
+    assert methods['interpolation']['wrist'][-1] == pytest.approx(0.0, abs=1e-9)
+    # Informed of the goal, the optimiser ends far closer to it than the network.
+    assert methods['optimized_goal']['wrist'][-1] < 0.5 * methods['network']['wrist'][-1]
+    assert report['n_windows'] == len(raises) and report['solver']['windows'] == len(raises)
+    assert (out / 'reaching_top_view.png').stat().st_size > 10000
+
+
+def test_obstacle_report(tmp_path, test_split_clips, checkpoint, quick_config):
+    walks = [c for c in test_split_clips if c.name.startswith('dataset-2_walk')]
+    out, report = _run(tmp_path, 'obstacle', walks, checkpoint, quick_config)
+    assert set(report['methods']) == {'network', 'optimized_goal', 'optimized_goal_obstacle'}
+    fractions = report['collision_fraction']
+    assert set(fractions) == set(report['methods'])
+    # Spheres sit where the goal-only prediction passes: it does collide.
+    assert fractions['optimized_goal'] > 0
+    assert len(report['obstacle']['spheres']) == report['n_windows'] > 0
+    assert (out / 'obstacle_top_view.png').exists()
+
+
+def test_crossing_report(tmp_path, test_split_clips, checkpoint, quick_config):
+    walks = [c for c in test_split_clips if c.name.startswith('dataset-2_walk_')]
+    out, report = _run(tmp_path, 'crossing', walks, checkpoint, quick_config, '--max-windows', '1')
+    crossing = report['crossing']
+    assert set(crossing) == {'with_joint', 'without_joint'}
+    for summary in crossing.values():
+        assert summary['windows'] == 1
+        assert set(summary) >= {'collisions', 'min_distance', 'human_path_increase',
+                                'robot_path_increase', 'human_goal_error', 'robot_goal_error'}
+    # The robot's straight line is on a collision course by construction.
+    assert crossing['without_joint']['collisions'] == 1
+    assert crossing['with_joint']['min_distance'] > crossing['without_joint']['min_distance']
+    assert (out / 'crossing_top_view.png').exists()
+
+
+def test_optimising_experiments_need_a_model(tmp_path, test_split_clips, capsys):
+    code = main(['evaluate', '--experiment', 'reaching', '--data', str(test_split_clips[6]),
+                 '--split', 'all', '--no-model', '--out', str(tmp_path / 'o'),
+                 '--cache-dir', str(tmp_path / 'c')])
+    assert code == 1 and 'needs a network' in capsys.readouterr().err
