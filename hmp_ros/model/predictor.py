@@ -110,7 +110,10 @@ class MotionPredictor:
             delta = delta.to(device=self.device, dtype=self.dtype)
         grad = delta is not None and delta.requires_grad
         if grad:
-            out = self.network.predict(tensor, horizon, delta)
+            # cuDNN's RNN backward refuses eval mode; the plain kernels do not
+            # (the network has no dropout, so both modes compute the same).
+            with torch.backends.cudnn.flags(enabled=False):
+                out = self.network.predict(tensor, horizon, delta)
         else:
             with torch.inference_mode():
                 out = self.network.predict(tensor, horizon, delta)

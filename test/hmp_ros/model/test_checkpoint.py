@@ -4,13 +4,11 @@ import json
 import os
 import struct
 
-import numpy as np
 import pytest
 import torch
 
 from hmp_ros.model.checkpoint import (CheckpointError, ModelSpec, load_checkpoint,
                                       save_checkpoint)
-from hmp_ros.model.network import NetworkConfig
 from hmp_ros.model.predictor import MotionPredictor
 
 

@@ -1,14 +1,12 @@
 """Training on real motion capture: the loss goes down; checkpoints; resume; CLI."""
 
 import numpy as np
-import pytest
 import torch
 
 from hmp_ros import cli, dataset
 from hmp_ros.model.augmentation import rotate_about_vertical
 from hmp_ros.model.checkpoint import load_checkpoint
 from hmp_ros.model.continuity import canonical_windows
-from hmp_ros.model.loss import motion_loss
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.model.training import (TrainConfig, prepare_windows, split_validation, train,
                                     validate)
@@ -49,16 +47,14 @@ def test_short_real_training_lowers_the_loss(real_clips, tmp_path):
     config = TrainConfig(out=tmp_path / 'm.safetensors', hidden=32, layers=2, epochs=100,
                          batch=16, lr=3e-3, seed=1, val_every=1000, progress=False)
     config.epochs = max(1, 80 // (len(train_w) // 16))  # about 80 steps
-    torch.manual_seed(0)
     result = train(config, train_w, val_w)
     first = result.history[0]['train_loss']
     losses = [h['train_loss'] for h in result.history]
     assert result.steps >= 60
     ckpt = load_checkpoint(config.out)
     # Compare the untrained network (same seed, same statistics) with the trained one.
-    untrained = ckpt.spec.build()
     torch.manual_seed(config.seed)
-    untrained = type(untrained)(ckpt.spec.network, ckpt.spec.normalization)
+    untrained = ckpt.spec.build()
     before = validate(untrained, val_w, 30, 1.0, result_ctx())['val_loss']
     after = validate(ckpt.network(), val_w, 30, 1.0, result_ctx())['val_loss']
     assert after < 0.6 * before, (before, after, losses)
