@@ -246,24 +246,42 @@ def pad_start(sequence: np.ndarray, length: int) -> np.ndarray:
     return np.concatenate((pad, sequence), axis=0)
 
 
+def starts_at_rest(motion: Motion, speed: float = 0.8, frames: int = 3) -> bool:
+    """True when no key point moves faster than ``speed`` m/s over the first frames.
+
+    0.8 m/s keeps the raise clips of the shared data (median 0.6 m/s: the
+    capture starts just before the hand moves) and leaves out walking ones
+    (at least 1.5 m/s), which start mid-stride and must not be held still.
+    """
+    if len(motion) < frames + 1:
+        return False
+    points = motion.model.key_points(motion.states[:frames + 1])
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=-1).max()) * motion.rate < speed
+
+
 def window_starts(length: int, window: int, stride: int) -> List[int]:
     return list(range(0, length - window + 1, stride))
 
 
 def make_windows(motions: Sequence[Motion], observed: int = 30, predicted: int = 30,
                  stride: int = 5, pad: bool = False, return_index: bool = False,
-                 dtype=np.float32):
+                 dtype=np.float32, still_start: int = 0):
     """Exp-map windows (W, observed + predicted, 66), float32 by default.
 
     ``pad`` holds the first frame of clips shorter than a window (the person
-    standing still before the clip starts). With ``return_index`` also the
-    (motion index, start frame) of each window, start relative to the
-    padded clip.
+    standing still before the clip starts). ``still_start`` prepends that
+    many held first frames to every clip that starts at rest
+    (:func:`starts_at_rest`), so windows also observe the person standing
+    before the motion sets in, as the reaching experiment does. With
+    ``return_index`` also the (motion index, start frame) of each window,
+    start relative to the padded clip.
     """
     size = observed + predicted
     windows, index = [], []
     for i, motion in enumerate(motions):
         seq = motion.expmap
+        if still_start > 0 and starts_at_rest(motion):
+            seq = pad_start(seq, len(seq) + still_start)
         if pad:
             seq = pad_start(seq, size)
         for start in window_starts(len(seq), size, stride):

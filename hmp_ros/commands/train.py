@@ -27,6 +27,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     data.add_argument('--observed', type=int, default=30, help='observed frames per window (30)')
     data.add_argument('--predicted', type=int, default=30, help='predicted frames per window (30)')
     data.add_argument('--stride', type=int, default=5, help='frames between window starts (5)')
+    data.add_argument('--still-start', action='store_true',
+                      help='also train on windows that observe the person standing still '
+                           'before a clip that starts at rest (the first frame held, as '
+                           'the reaching experiment pads), and on padded short clips')
     data.add_argument('--val-fraction', type=float, default=0.1,
                       help='fraction of the training files held out for validation (0.1)')
 
@@ -117,8 +121,11 @@ def run(args: argparse.Namespace) -> int:
                                 args.val_fraction)
         fit = [m for m, h in zip(motions, held) if not h]
         val = [m for m, h in zip(motions, held) if h]
-        train_w = dataset.make_windows(fit, args.observed, args.predicted, args.stride)
-        val_w = dataset.make_windows(val, args.observed, args.predicted, args.stride)
+        still = args.observed - 1 if args.still_start else 0
+        train_w = dataset.make_windows(fit, args.observed, args.predicted, args.stride,
+                                       pad=args.still_start, still_start=still)
+        val_w = dataset.make_windows(val, args.observed, args.predicted, args.stride,
+                                     pad=args.still_start, still_start=still)
         if len(train_w) == 0:
             raise CommandError(f'no training windows: every motion is shorter than '
                                f'{args.observed + args.predicted} frames')

@@ -84,3 +84,23 @@ def test_bad_paths_are_reported(tmp_path):
     bad.write_text('HIERARCHY\nROOT')
     with pytest.raises(DataError, match='bad.bvh'):
         load_motions([bad], cache_dir=tmp_path, progress=False)
+
+
+def test_still_start_prepends_rest_only_to_clips_that_start_at_rest():
+    from hmp_ros.kinematics import HumanModel
+    from hmp_ros.synth import synthesize
+
+    model = HumanModel.default()
+    standing = synthesize(3, seed=0)                   # starts standing
+    walking = standing.copy()
+    walking[:, 0] += np.arange(len(walking)) * 0.05    # 1.5 m/s from the first frame
+    rest = dataset.Motion('rest', 'unknown', '', 30.0, standing, model)
+    moving = dataset.Motion('moving', 'unknown', '', 30.0, walking, model)
+    assert dataset.starts_at_rest(rest) and not dataset.starts_at_rest(moving)
+    plain = make_windows([rest, moving], 30, 30, stride=1)
+    padded, index = make_windows([rest, moving], 30, 30, stride=1, still_start=29,
+                                 return_index=True)
+    assert len(padded) == len(plain) + 29
+    first = padded[(index[:, 0] == 0) & (index[:, 1] == 0)][0]
+    np.testing.assert_allclose(first[:30], np.repeat(first[:1], 30, axis=0))   # held still
+    np.testing.assert_allclose(first[29], rest.expmap[0], atol=1e-6)
