@@ -1,7 +1,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from hmp_ros.bag_io import write_human_bag
 from hmp_ros.cli import main

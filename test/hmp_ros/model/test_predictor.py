@@ -1,7 +1,9 @@
-"""MotionPredictor: shapes, batching, errors, branches, URDF convenience, speed."""
+"""MotionPredictor: shapes, batching, errors, branches, URDF convenience.
+
+Latency is measured by benchmarks/bench_predictor.py, not here.
+"""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -89,18 +91,3 @@ def test_predict_urdf(predictor, make_windows):
     assert isinstance(out, np.ndarray) and out.shape == (2, 15, 66)
     expected = state_layout.expmap_to_urdf(predictor.predict(expmap, 15).numpy())
     np.testing.assert_allclose(out, expected, atol=1e-6)
-
-
-def test_default_size_predicts_in_real_time_on_cpu(make_windows):
-    """3 x 256: one person, 1 s ahead at 30 Hz, well below a frame period x 10."""
-    from hmp_ros.model.network import MotionNetwork, NetworkConfig
-    from hmp_ros.model.normalization import Normalization
-    net = MotionNetwork(NetworkConfig(256, 3), Normalization.identity())
-    predictor = MotionPredictor(net, ModelSpec(net.config, net.normalization))
-    history = make_windows(1, 30)
-    predictor.predict(history, 30)
-    start = time.perf_counter()
-    for _ in range(5):
-        predictor.predict(history, 30)
-    per_call = (time.perf_counter() - start) / 5
-    assert per_call < 0.3, per_call

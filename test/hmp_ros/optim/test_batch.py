@@ -8,7 +8,7 @@ from hmp_ros.optim.batch import BatchHumanProblem, batch_key_points
 from hmp_ros.optim.config import OptimizationConfig
 from hmp_ros.optim.experiments import optimize_goal
 from hmp_ros.scene.primitives import Scene, Sphere
-from hmp_ros.skeleton import JOINT_NAMES, KEY_POINT_INDEX
+from hmp_ros.skeleton import KEY_POINT_INDEX
 from hmp_ros.synth import synthesize
 from hmp_ros import state as state_layout
 
