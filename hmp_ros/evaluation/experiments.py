@@ -31,8 +31,8 @@ REACHING_HORIZONS_MS = (125, 250, 375, 500, 625, 750, 875, 1000)
 OBSTACLE_HORIZONS_MS = (250, 500, 750, 1000, 1250, 1500, 1750, 2000)
 CROSSING_HORIZONS_MS = (500, 1000, 1500, 2000, 2500, 3000, 3500, 4000)
 ONSET_RISE = 0.05           # m above the starting wrist height: the raise onset
-OBSTACLE_MARGIN = 0.10      # m the ground truth keeps clear of the obstacle surface
-OBSTACLE_RADIUS = (0.08, 0.25)  # m, smallest and largest sphere placed
+OBSTACLE_MARGIN = 0.05      # m the ground truth keeps clear of the obstacle surface
+OBSTACLE_RADIUS = (0.05, 0.25)  # m, smallest and largest sphere placed
 WALKING = ('walk', 'walk-turn-left', 'walk-turn-right')
 
 
