@@ -39,8 +39,12 @@ def _make_rclpy(msg_cls: type, fields: Mapping[str, Any]) -> Any:
 def _make_rosbags(msg_cls: type, fields: Mapping[str, Any]) -> Any:
     declared = [f for f in dataclasses.fields(msg_cls) if f.name != '__msgtype__']
     names = {f.name for f in declared}
+    # rosbags declares message constants (Marker.ARROW, ...) as fields with
+    # defaults: they need no value, every real field does.
+    constant = {f.name for f in declared
+                if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING}
     unknown = sorted(set(fields) - names)
-    missing = sorted(names - set(fields))
+    missing = sorted(names - set(fields) - constant)
     if unknown or missing:
         raise TypeError(
             f'{msg_cls.__msgtype__}: rosbags messages need exactly the fields {sorted(names)}; '
@@ -48,6 +52,8 @@ def _make_rosbags(msg_cls: type, fields: Mapping[str, Any]) -> Any:
         )
     kwargs = {}
     for field in declared:
+        if field.name not in fields:
+            continue
         value = fields[field.name]
         if isinstance(value, Mapping):
             value = _make_rosbags(_resolve_nested(msg_cls, field), value)
