@@ -15,7 +15,6 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -31,6 +30,8 @@ from hmp_ros.bag_io import (
 from hmp_ros.replay import ReplaySchedule
 from hmp_ros.skeleton import STATE_NAMES
 from msg_adapters.joint_state import array_to_joint_state
+
+from .entry import run_node
 
 # Frames published per timer tick at most, so a stalled process catches up
 # over several ticks instead of flooding the depth-10 queue at once.
@@ -128,25 +129,15 @@ class BagPlayer(Node):
         return self._states_pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
+def _play(node: BagPlayer) -> None:
+    while rclpy.ok() and not node.done:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    node.flush()
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Run the player until playback ends (or Ctrl-C); non-zero on a bad bag."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = BagPlayer()
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        node.flush()
-        return 0
-    except BagPlayerError as err:
-        print(f'hmp_bag_player: error: {err}', file=sys.stderr)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node('hmp_bag_player', BagPlayer, _play, (BagPlayerError,), args)
 
 
 if __name__ == '__main__':

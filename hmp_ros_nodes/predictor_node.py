@@ -26,7 +26,6 @@ from geometry_msgs.msg import Point, PointStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -43,6 +42,8 @@ from hmp_ros.skeleton import KEY_POINTS, STATE_NAMES
 from msg_adapters.joint_state import joint_state_to_array
 from msg_adapters.markers import MarkerScene
 from msg_adapters.time import ns_to_stamp_fields
+
+from .entry import run_node
 
 GOAL_TOPIC = '/human/goal'
 OBSTACLES_TOPIC = '/scene/obstacles'
@@ -351,21 +352,8 @@ class PredictorNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the predictor until Ctrl-C; non-zero when it cannot start."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PredictorNode()
-        rclpy.spin(node)
-        return 0
-    except (PredictorNodeError, InvalidParameterValueException) as err:
-        print(f'hmp_predictor: error: {err}', file=sys.stderr)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node('hmp_predictor', PredictorNode, rclpy.spin,
+                    (PredictorNodeError, InvalidParameterValueException), args)
 
 
 if __name__ == '__main__':
