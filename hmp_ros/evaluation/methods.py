@@ -37,7 +37,6 @@ def network_forecaster(checkpoint: Path, batch: int = 256, device: str = 'cpu') 
                 out.append(predictor.predict(history, horizon).detach().cpu().double().numpy())
         return np.concatenate(out, axis=0)
 
-    forecast.predictor = predictor  # the optimising experiments need the model itself
     return forecast
 
 
