@@ -11,6 +11,9 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[1]
 if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
+# importlib import mode puts no test folder on sys.path; the shared test
+# helpers (shared_data, tiny_checkpoint) live in test/.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # Discovery never leaves this machine, whatever the caller's shell says.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 
-# importlib import mode puts no test folder on sys.path; the helper lives in test/.
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import shared_data  # noqa: E402
+import shared_data
 
 
 @pytest.fixture(autouse=True, scope='session')

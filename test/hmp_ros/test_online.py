@@ -2,19 +2,16 @@
 
 import numpy as np
 import pytest
-import torch
 
 from hmp_ros import state as state_layout
 from hmp_ros.kinematics import HumanModel
-from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
-from hmp_ros.model.network import MotionNetwork, NetworkConfig
-from hmp_ros.model.normalization import Normalization
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.online import (MAX_HORIZON, NotReadyError, OnlinePredictor, resample_states)
 from hmp_ros.optim.config import OptimizationConfig
 from hmp_ros.scene.primitives import Scene, Sphere
 from hmp_ros.skeleton import KEY_POINT_INDEX, STATE_DIM
 from hmp_ros.synth import synthesize
+from tiny_checkpoint import save_tiny_checkpoint, strided_windows
 
 RATE = 30.0
 FRAME_NS = 1e9 / RATE
@@ -34,13 +31,9 @@ def motion():
 @pytest.fixture(scope='module')
 def checkpoint(tmp_path_factory, motion):
     """A tiny real network (hidden 16), saved and loaded with the project's checkpoint API."""
-    expmap = state_layout.urdf_to_expmap(motion, time_axis=0)
-    windows = np.stack([expmap[i:i + 60] for i in range(0, len(expmap) - 60, 15)])
-    torch.manual_seed(0)
-    net = MotionNetwork(NetworkConfig(hidden=16, layers=2), Normalization.from_windows(windows))
-    torch.nn.init.normal_(net.out.weight, std=0.3)  # an output that depends on the input
-    spec = ModelSpec(net.config, net.normalization, rate=RATE, observed=30, predicted=30)
-    return save_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', net, spec)
+    windows = strided_windows(state_layout.urdf_to_expmap(motion, time_axis=0), 15)
+    return save_tiny_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', windows,
+                                seed=0, rate=RATE)
 
 
 @pytest.fixture(scope='module')

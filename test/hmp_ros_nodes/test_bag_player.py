@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -49,14 +48,6 @@ class Recorder(Node):
     def _on_state(self, msg):
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         self.states.append((time.monotonic(), stamp, list(msg.name), np.array(msg.position)))
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
 
 
 def spin_until(executor, condition, timeout_s=15.0):

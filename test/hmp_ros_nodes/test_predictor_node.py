@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
@@ -26,12 +25,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from hmp_ros import state as state_layout
 from hmp_ros.kinematics import HumanModel
-from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
-from hmp_ros.model.network import MotionNetwork, NetworkConfig
-from hmp_ros.model.normalization import Normalization
 from hmp_ros.scene.primitives import Scene, Sphere
 from hmp_ros.skeleton import DEFAULT_OFFSETS, KEY_POINT_INDEX, STATE_NAMES
 from hmp_ros.synth import synthesize
+from tiny_checkpoint import save_tiny_checkpoint, strided_windows
 from hmp_ros_nodes.predictor_node import PredictorNode, PredictorNodeError
 from msg_adapters.joint_state import array_to_joint_state
 from msg_adapters.markers import markers_from_scene
@@ -56,21 +53,9 @@ def motion():
 @pytest.fixture(scope='module')
 def checkpoint(tmp_path_factory, motion):
     """A tiny real network (hidden 16) saved with the project's checkpoint API."""
-    expmap = state_layout.urdf_to_expmap(motion, time_axis=0)
-    windows = np.stack([expmap[i:i + 60] for i in range(0, len(expmap) - 60, 10)])
-    torch.manual_seed(1)
-    net = MotionNetwork(NetworkConfig(hidden=16, layers=2), Normalization.from_windows(windows))
-    torch.nn.init.normal_(net.out.weight, std=0.3)
-    spec = ModelSpec(net.config, net.normalization, rate=RATE, observed=30, predicted=30)
-    return save_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', net, spec)
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
+    windows = strided_windows(state_layout.urdf_to_expmap(motion, time_axis=0), 10)
+    return save_tiny_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', windows,
+                                seed=1, rate=RATE)
 
 
 class Harness(Node):

@@ -9,14 +9,12 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from hmp_ros.cli import main
 from hmp_ros.dataset import load_motions
 from hmp_ros.evaluation.experiments import ONSET_RISE, OBSERVED, reaching_windows
-from hmp_ros.model import MotionNetwork, NetworkConfig, Normalization
-from hmp_ros.model.checkpoint import ModelSpec, save_checkpoint
 from hmp_ros.skeleton import KEY_POINT_INDEX
+from tiny_checkpoint import save_tiny_checkpoint
 
 
 @pytest.fixture(scope='module')
@@ -24,10 +22,8 @@ def checkpoint(tmp_path_factory, test_split_clips):
     motions = load_motions(test_split_clips[:4], cache_dir=tmp_path_factory.mktemp('c'),
                            progress=False)
     windows = np.concatenate([m.expmap[None, :60] for m in motions if len(m) >= 60])
-    torch.manual_seed(0)
-    net = MotionNetwork(NetworkConfig(16, 1), Normalization.from_windows(windows))
-    path = tmp_path_factory.mktemp('model') / 'tiny.safetensors'
-    return save_checkpoint(path, net, ModelSpec(net.config, net.normalization))
+    return save_tiny_checkpoint(tmp_path_factory.mktemp('model') / 'tiny.safetensors', windows,
+                                seed=0, layers=1, out_std=None)
 
 
 @pytest.fixture(scope='module')
