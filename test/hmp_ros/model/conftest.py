@@ -9,9 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-DATA = Path(__file__).resolve().parents[4] / 'shared' / 'data' / 'bandai-namco-2'
-if not DATA.is_dir():
-    DATA = Path('/work/shared/data/bandai-namco-2')
+import shared_data
 
 
 def smooth_motion(frames: int, rng: np.random.Generator, rate: float = 30.0) -> np.ndarray:
@@ -65,9 +63,8 @@ def real_clips(tmp_path_factory):
     """Three training-split walk clips of Bandai-Namco-Research-Motiondataset-2."""
     from hmp_ros import dataset
 
-    archive = DATA / 'walk.tar.xz'
-    if not archive.is_file():
-        pytest.skip(f'{archive} not available')
+    # Skips without ../shared, fails under CI (see shared_data).
+    archive = shared_data.require_shared_data() / 'walk.tar.xz'
     root = tmp_path_factory.mktemp('clips')
     picked = []
     with tarfile.open(archive, 'r:xz') as tar:
