@@ -14,8 +14,14 @@ and acts as described in :mod:`hmp_ros.model.network` (δ_k changes step k
 and all later steps). Gradients flow to δ only; the history is data.
 
 Per call the encoder runs once over the history (one fused GRU pass) and the
-decoder loop then runs ``horizon`` steps; without a δ that requires grad the
-whole call runs under ``torch.inference_mode``.
+decoder loop then runs ``horizon`` steps (:class:`~.fused_decoder.FusedDecoder`,
+the same function as the network's own decoder with less work per step);
+without a δ that requires grad the whole call runs under ``torch.inference_mode``.
+
+A solver that rolls out many δ for one history encodes it once::
+
+    rollout = predictor.prepare(history)      # one person's (H, 66) history
+    states = rollout(delta)                   # (T, 66) or a batch (B, T, 66)
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from .. import state as state_layout
 from ..skeleton import STATE_DIM
 from .checkpoint import Checkpoint, ModelSpec, load_checkpoint
 from .continuity import apply_branch, branch_offsets, canonical_windows
+from .fused_decoder import FusedDecoder
 from .network import MotionNetwork
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
@@ -45,6 +52,7 @@ class MotionPredictor:
         self.network = network.to(device=self.device, dtype=dtype).eval()
         for p in self.network.parameters():
             p.requires_grad_(False)
+        self.decoder = FusedDecoder(self.network)
 
     @classmethod
     def from_checkpoint(cls, path, device='cpu', dtype: torch.dtype = torch.float32
@@ -109,16 +117,19 @@ class MotionPredictor:
                 raise ValueError(f'delta must have shape {expected}, got {tuple(delta.shape)}')
             delta = delta.to(device=self.device, dtype=self.dtype)
         grad = delta is not None and delta.requires_grad
+        with torch.no_grad():
+            velocities, hidden = self.network.encode(tensor)
         if grad:
-            # cuDNN's RNN backward refuses eval mode; the plain kernels do not
-            # (the network has no dropout, so both modes compute the same).
-            with torch.backends.cudnn.flags(enabled=False):
-                out = self.network.predict(tensor, horizon, delta)
+            out = self.decoder.decode(tensor[:, -1], velocities[:, -1], hidden, horizon, delta)
         else:
             with torch.inference_mode():
-                out = self.network.predict(tensor, horizon, delta)
+                out = self.decoder.decode(tensor[:, -1], velocities[:, -1], hidden, horizon, delta)
         out = apply_branch(out, k)
         return out[0] if single else out
+
+    def prepare(self, history: ArrayLike) -> 'PreparedRollout':
+        """Encode one person's (H, 66) exp-map history once for many rollouts."""
+        return PreparedRollout(self, history)
 
     def predict_urdf(self, history_urdf: np.ndarray, horizon: int) -> np.ndarray:
         """(B, H, 66) URDF joint values -> (B, horizon, 66) URDF joint values (δ = 0)."""
@@ -129,3 +140,47 @@ class MotionPredictor:
         expmap = state_layout.urdf_to_expmap(history_urdf, time_axis=history_urdf.ndim - 2)
         future = self.predict(expmap, horizon).cpu().to(torch.float64).numpy()
         return state_layout.expmap_to_urdf(future)
+
+
+class PreparedRollout:
+    """One person's history, encoded once; rollouts for any δ (or batch of δ).
+
+    ``rollout(delta)`` with delta (T, 66) returns (T, 66) states; with a
+    batch (B, T, 66) it returns (B, T, 66), every row continuing the same
+    history with its own δ. Gradients flow to δ. ``rollout.predict(T)`` is
+    the plain prediction (δ = 0).
+    """
+
+    def __init__(self, predictor: MotionPredictor, history: ArrayLike):
+        tensor, k, single = predictor._prepare(history)
+        if tensor.shape[0] != 1:
+            raise ValueError(f'prepare() takes one person\'s history, got a batch of {tensor.shape[0]}')
+        self.predictor = predictor
+        self.dtype = predictor.dtype
+        with torch.inference_mode():
+            velocities, hidden = predictor.network.encode(tensor)
+        # clone(): plain tensors (not inference-mode ones) so autograd may use them.
+        self.last_state = tensor[:, -1].clone()
+        self.first_velocity = velocities[:, -1].clone()
+        self.hidden = hidden.clone()
+        self.branch = k
+
+    def __call__(self, delta: torch.Tensor) -> torch.Tensor:
+        delta = torch.as_tensor(delta)
+        single = delta.dim() == 2
+        batch = delta[None] if single else delta
+        if batch.dim() != 3 or batch.shape[-1] != STATE_DIM:
+            raise ValueError(f'delta must be (T, {STATE_DIM}) or (B, T, {STATE_DIM}), '
+                             f'got {tuple(delta.shape)}')
+        batch = batch.to(device=self.predictor.device, dtype=self.dtype)
+        out = self.predictor.decoder.decode(self.last_state, self.first_velocity, self.hidden,
+                                            int(batch.shape[1]), batch)
+        out = apply_branch(out, self.branch.expand(out.shape[0], -1))
+        return out[0] if single else out
+
+    def predict(self, horizon: int) -> torch.Tensor:
+        """(horizon, 66): the network's own prediction (δ = 0)."""
+        with torch.inference_mode():
+            out = self.predictor.decoder.decode(self.last_state, self.first_velocity, self.hidden,
+                                                int(horizon))
+        return apply_branch(out, self.branch)[0].clone()

@@ -1,0 +1,193 @@
+"""The network's decoder rollout with the per-step work cut to the GRU cells.
+
+:meth:`MotionNetwork.decode` calls ``nn.GRU`` once per predicted step and
+normalises, concatenates and de-normalises around it. For the online solver
+the rollout (forward and backward) runs several times per cycle, so the
+per-step overhead of those small ops dominates on a CPU. This module computes
+exactly the same function (see the module docstring of
+:mod:`hmp_ros.model.network`) with the constant work hoisted out of the loop:
+
+* the input normalisation is folded into the first layer's input weights:
+  ``W_ih1 x + b = W_s s[3:] + W_u u + b'`` with the statistics divided into
+  ``W_s``, ``W_u`` and subtracted into ``b'``;
+* the output de-normalisation is folded into the output layer
+  (``v̂ = W_o' h + b_o'``);
+* each step is then one concatenation, three GRU cells, one ``addmm`` for
+  the output and two additions; the states are one cumulative sum of the fed
+  velocities after the loop;
+* with a δ that requires grad, the whole rollout is one autograd node
+  (:class:`_Rollout`) whose backward pass is a hand-written loop over the
+  steps, instead of a dozen autograd nodes per GRU cell; the weights are
+  stored in both layouts so that every product is row-major.
+
+Why it matters: at batch 1 a step is bound by streaming the 4.4 MB of
+weights from memory (they do not fit a core's L2 cache), so a rollout costs
+about the same for batch 1 and batch 8, and the number of sequential passes
+per cycle, not their batch, sets the cycle time.
+
+The result equals :meth:`MotionNetwork.decode` to float rounding (tested),
+and autograd through it gives the gradients with respect to δ.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+
+from ..skeleton import STATE_DIM
+from .network import MotionNetwork
+
+
+class FusedDecoder:
+    """Precomputed weights of a :class:`MotionNetwork` for fast rollouts.
+
+    Build it once per network (and dtype/device); it holds no graph state.
+    The network's parameters must not change afterwards (call again if they do).
+    """
+
+    def __init__(self, network: MotionNetwork):
+        gru = network.gru
+        self.layers = gru.num_layers
+        self.hidden = gru.hidden_size
+        self.velocity_skip = bool(network.config.velocity_skip)
+        with torch.no_grad():
+            state_std = network.state_std
+            state_mean = network.state_mean
+            vel_std = network.velocity_std
+            vel_mean = network.velocity_mean
+            w_ih0 = gru.weight_ih_l0
+            n_state = state_mean.shape[0]            # 63: s[3:]
+            w_s = w_ih0[:, :n_state] / state_std     # acts on s[3:]
+            w_u = w_ih0[:, n_state:] / vel_std       # acts on the fed velocity u
+            b_ih0 = gru.bias_ih_l0 - w_s @ state_mean - w_u @ vel_mean
+            # Layer-0 input weights on (full 66-D state, fed velocity): zeros for the
+            # base position, which the network never reads.
+            w_in = torch.zeros(w_ih0.shape[0], 2 * STATE_DIM, dtype=w_ih0.dtype, device=w_ih0.device)
+            w_in[:, 3:STATE_DIM] = w_s
+            w_in[:, STATE_DIM:] = w_u
+            w_ih = [w_in] + [getattr(gru, f'weight_ih_l{i}').detach() for i in range(1, self.layers)]
+            w_hh = [getattr(gru, f'weight_hh_l{i}').detach() for i in range(self.layers)]
+            # Both layouts, each contiguous: x @ W^T in the forward pass and
+            # g @ W in the backward pass are then plain row-major products
+            # (a transposed view is markedly slower in MKL's small GEMMs).
+            self.w_ih = [w.contiguous() for w in w_ih]
+            self.w_hh = [w.contiguous() for w in w_hh]
+            self.w_ih_t = [w.t().contiguous() for w in w_ih]
+            self.w_hh_t = [w.t().contiguous() for w in w_hh]
+            self.b_ih = [b_ih0.contiguous()] + [getattr(gru, f'bias_ih_l{i}').detach()
+                                                for i in range(1, self.layers)]
+            self.b_hh = [getattr(gru, f'bias_hh_l{i}').detach() for i in range(self.layers)]
+            # Output v̂ = (W h + b) σ_v + μ_v, folded.
+            w_out = network.out.weight * vel_std[:, None]
+            self.w_out = w_out.contiguous()                                         # (66, H)
+            self.w_out_t = w_out.t().contiguous()                                   # (H, 66)
+            self.b_out = (network.out.bias * vel_std + vel_mean).contiguous()         # (66,)
+
+    def decode(self, last_state: torch.Tensor, first_velocity: torch.Tensor, hidden: torch.Tensor,
+               horizon: int, delta: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """Same as :meth:`MotionNetwork.decode`: (B, 66), (B, 66), (L, B, H) -> (B, T, 66).
+
+        Gradients flow to ``delta`` only (the encoder's outputs are data). With a
+        ``delta`` that requires grad the whole rollout is one autograd node
+        whose backward pass is a hand-written loop (:class:`_Rollout`).
+        """
+        if delta is not None and (delta.dim() != 3 or delta.shape[1] < horizon
+                                  or delta.shape[-1] != STATE_DIM):
+            raise ValueError(f'delta must be (B, {horizon}, {STATE_DIM}), got {tuple(delta.shape)}')
+        if horizon < 1:
+            raise ValueError(f'horizon must be positive, got {horizon}')
+        last_state, first_velocity, hidden = (t.detach() for t in (last_state, first_velocity, hidden))
+        if delta is not None and delta.shape[0] != last_state.shape[0]:
+            b = delta.shape[0]
+            last_state = last_state.expand(b, -1)
+            first_velocity = first_velocity.expand(b, -1)
+            hidden = hidden.expand(-1, b, -1)
+        if delta is not None and torch.is_grad_enabled() and delta.requires_grad:
+            return _Rollout.apply(delta[:, :horizon], last_state, first_velocity, hidden, self)
+        with torch.no_grad():
+            states, _ = self._forward(last_state, first_velocity, hidden, horizon,
+                                      None if delta is None else delta[:, :horizon], False)
+        return states
+
+    def _forward(self, last_state, first_velocity, hidden, horizon, delta, keep: bool):
+        """The rollout loop; with ``keep`` also what the backward pass needs."""
+        n_h = self.hidden
+        h = [hidden[i].contiguous() for i in range(self.layers)]
+        fed = first_velocity if delta is None else first_velocity + delta[:, 0]
+        state = last_state + fed
+        fed_list = [fed]
+        saved = []
+        for k in range(1, horizon):
+            x = torch.cat((state, fed), dim=-1)
+            step = []
+            for i in range(self.layers):
+                inp = x if i == 0 else h[i - 1]
+                gi = torch.addmm(self.b_ih[i], inp, self.w_ih_t[i])
+                gh = torch.addmm(self.b_hh[i], h[i], self.w_hh_t[i])
+                rz = torch.sigmoid(gi[:, :2 * n_h] + gh[:, :2 * n_h])
+                gh_n = gh[:, 2 * n_h:]
+                n = torch.tanh(torch.addcmul(gi[:, 2 * n_h:], rz[:, :n_h], gh_n))
+                if keep:
+                    step.append((h[i], rz, n, gh_n))
+                h[i] = torch.lerp(n, h[i], rz[:, n_h:])
+            saved.append(step)
+            velocity = torch.addmm(self.b_out, h[-1], self.w_out_t)
+            if self.velocity_skip:
+                velocity = velocity + fed
+            fed = velocity if delta is None else velocity + delta[:, k]
+            state = state + fed
+            fed_list.append(fed)
+        fed_all = torch.stack(fed_list, dim=1)             # (B, T, 66)
+        return last_state[:, None] + torch.cumsum(fed_all, dim=1), saved
+
+    def _backward(self, grad_states: torch.Tensor, saved) -> torch.Tensor:
+        """d loss / d delta (B, T, 66) from d loss / d states, by reverse-mode through the loop.
+
+        Adjoints: ``g_s`` of the state s_k, ``g_u`` of the fed velocity u_k
+        (s_k = s_{k-1} + u_k; u_k = v_k + delta_k; step k's GRU input is
+        (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's hidden state.
+        """
+        n_h = self.hidden
+        horizon = grad_states.shape[1]
+        grad_delta = torch.empty_like(grad_states)
+        carry_s = torch.zeros_like(grad_states[:, 0])
+        carry_u = torch.zeros_like(carry_s)
+        carry_h = [None] * self.layers
+        for k in range(horizon - 1, -1, -1):
+            g_s = grad_states[:, k] + carry_s
+            g_u = g_s + carry_u
+            grad_delta[:, k] = g_u
+            if k == 0:
+                break
+            g_next = g_u @ self.w_out      # v_k = h3_k W_out^T + b
+            for i in range(self.layers - 1, -1, -1):
+                h_prev, rz, n, gh_n = saved[k - 1][i]
+                g = g_next if carry_h[i] is None else g_next + carry_h[i]
+                r, z = rz[:, :n_h], rz[:, n_h:]
+                d_an = g * (1 - z) * (1 - n * n)
+                d_rz = torch.cat((d_an * gh_n, g * (h_prev - n)), dim=1) * rz * (1 - rz)
+                d_gi = torch.cat((d_rz, d_an), dim=1)
+                d_gh = torch.cat((d_rz, d_an * r), dim=1)
+                carry_h[i] = torch.addmm(g * z, d_gh, self.w_hh[i])
+                g_next = d_gi @ self.w_ih[i]
+            # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
+            carry_s = g_s + g_next[:, :STATE_DIM]
+            carry_u = g_next[:, STATE_DIM:] + (g_u if self.velocity_skip else 0)
+        return grad_delta
+
+
+class _Rollout(torch.autograd.Function):
+    """The decoder rollout as one autograd node: delta (B, T, 66) -> states (B, T, 66)."""
+
+    @staticmethod
+    def forward(ctx, delta, last_state, first_velocity, hidden, decoder: 'FusedDecoder'):
+        states, saved = decoder._forward(last_state, first_velocity, hidden, delta.shape[1],
+                                         delta, True)
+        ctx.decoder = decoder
+        ctx.saved = saved
+        return states
+
+    @staticmethod
+    def backward(ctx, grad_states):
+        return ctx.decoder._backward(grad_states.contiguous(), ctx.saved), None, None, None, None
