@@ -105,7 +105,8 @@ def _nodes(context):
             description = handle.read()
         nodes.append(Node(
             package='robot_state_publisher', executable='robot_state_publisher',
-            namespace='human', parameters=[{'robot_description': description}],
+            namespace='human',
+            parameters=[{'robot_description': ParameterValue(description, value_type=str)}],
             remappings=[('joint_states', joint_states)]))
     if _parse_argument('rviz', bool, setting('rviz')):
         rviz_config = setting('rviz_config') or os.path.join(share, 'config', 'hmp.rviz')

@@ -222,6 +222,9 @@ def test_demo_replays_a_bag_and_includes_the_predictor():
     assert arguments['evaluate'].value == 'false' and arguments['rviz'].value == 'true'
     player = node_call(module, 'bag_player')
     assert keyword(player, 'package').value == 'hmp_ros'
+    (player_parameters,) = [n.value for n in ast.walk(module) if isinstance(n, ast.Assign)
+                            and ast.unparse(n.targets[0]) == 'player_parameters']
+    assert {k.value for k in player_parameters.keys} == {'bag', 'rate_scale', 'loop', 'evaluate'}
     node_call(module, 'robot_state_publisher')
     (include,) = calls(module, 'IncludeLaunchDescription')
     assert 'predictor.launch.py' in ast.unparse(include)

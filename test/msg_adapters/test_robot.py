@@ -146,7 +146,8 @@ def test_odometry_in_another_frame_is_refused(kind):
 def test_odometry_with_empty_frame_is_a_mismatch(kind):
     msg = pose_to_odometry(odometry_cls(kind), POSE)
     msg.header.frame_id = ''
-    with pytest.raises(FrameMismatchError, match="empty frame_id, expected the fixed frame 'world'"):
+    with pytest.raises(FrameMismatchError,
+                       match="empty frame_id, expected the fixed frame 'world'"):
         odometry_to_pose(msg, 'world')
 
 
