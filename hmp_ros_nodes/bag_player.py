@@ -1,15 +1,24 @@
 """``hmp_bag_player``: replays a human bag on ``/human/joint_states``.
 
     ros2 run hmp_ros bag_player --ros-args -p bag:=recording.mcap -p rate_scale:=2.0
+    ros2 run hmp_ros bag_player --ros-args -p bag:=recording.mcap -p evaluate:=true -p report:=out/replay
 
 The timing logic is :class:`hmp_ros.replay.ReplaySchedule`; this node only
 reads the bag, publishes and exits when playback ends (unless looping).
+
+With ``evaluate:=true`` it also listens to the predictor
+(``/human/predicted_trajectory``, ``/human/network_trajectory``,
+``/robot/planned_path``), waits ``evaluate_grace_s`` after the last frame,
+then writes ``report.json`` and error plots into ``report`` and prints the
+table. The scoring is :class:`hmp_ros.live_evaluation.LiveEvaluation`.
 """
 
 from __future__ import annotations
 
 import sys
-from typing import List, Optional
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
@@ -17,8 +26,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
 
 from hmp_ros.bag_io import (
     FRAME_ID,
@@ -30,12 +41,26 @@ from hmp_ros.bag_io import (
 from hmp_ros.replay import ReplaySchedule
 from hmp_ros.skeleton import STATE_NAMES
 from msg_adapters.joint_state import array_to_joint_state
+from msg_adapters.path import path_to_arrays
+from msg_adapters.time import stamp_to_ns
+from msg_adapters.trajectory import joint_trajectory_to_arrays
 
 from .entry import run_node
 
 # Frames published per timer tick at most, so a stalled process catches up
 # over several ticks instead of flooding the depth-10 queue at once.
 MAX_FRAMES_PER_TICK = 50
+TRAJECTORY_TOPIC = '/human/predicted_trajectory'
+NETWORK_TRAJECTORY_TOPIC = '/human/network_trajectory'
+PLANNED_PATH_TOPIC = '/robot/planned_path'
+DEFAULT_REPORT_DIR = Path('out') / 'replay'
+# The defaults of hmp_ros.live_evaluation (the forecast experiment's horizons),
+# spelled out so that a player that does not evaluate never imports torch (seconds).
+# test_bag_player checks they agree.
+DEFAULT_HORIZONS_MS = (125.0, 250.0, 375.0, 500.0, 625.0, 750.0, 875.0, 1000.0)
+DEFAULT_ROBOT_RADIUS = 0.3
+DEFAULT_SAFETY_DISTANCE = 0.2
+LOG_THROTTLE_S = 5.0
 
 
 class BagPlayerError(RuntimeError):
@@ -68,19 +93,62 @@ class BagPlayer(Node):
             read_only=True,
         ))
 
-        bag = self.get_parameter('bag').value
+        self.declare_parameter('evaluate', False, ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL,
+            description='Score the predictor\'s trajectories and robot plans against the bag '
+                        'and write a report at the end (needs loop:=false).',
+            read_only=True,
+        ))
+        self.declare_parameter('report', '', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='Directory for report.json and plots (evaluate:=true); '
+                        f'empty: ./{DEFAULT_REPORT_DIR}.',
+            read_only=True,
+        ))
+        self.declare_parameter('horizons_ms', list(DEFAULT_HORIZONS_MS), ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+            description='Scored prediction horizons in milliseconds (as hmp evaluate).',
+            read_only=True,
+        ))
+        self.declare_parameter('robot_radius', DEFAULT_ROBOT_RADIUS, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description='Robot body radius (m) subtracted from its plan\'s distance to the person.',
+            read_only=True,
+        ))
+        self.declare_parameter('safety_distance', DEFAULT_SAFETY_DISTANCE, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description='A plan that comes closer than this (m, robot surface to the '
+                        'person\'s true key points) counts as a collision.',
+            read_only=True,
+        ))
+        self.declare_parameter('evaluate_grace_s', 2.0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description='Seconds to wait after the last frame for the last predictions.',
+            read_only=True,
+        ))
+
+        param = lambda name: self.get_parameter(name).value  # noqa: E731
+        bag = param('bag')
         if not bag:
             raise BagPlayerError("parameter 'bag' is required (--ros-args -p bag:=PATH)")
         try:
             self._recording = read_human_bag(bag)
             self._schedule = ReplaySchedule(
                 self._recording.stamps_ns,
-                rate_scale=self.get_parameter('rate_scale').value,
-                loop=self.get_parameter('loop').value,
+                rate_scale=param('rate_scale'),
+                loop=param('loop'),
             )
         except (FileNotFoundError, HumanBagError, ValueError) as err:
             raise BagPlayerError(str(err)) from err
-        self._wait_for = max(0, int(self.get_parameter('wait_for_subscribers').value))
+        self._wait_for = max(0, int(param('wait_for_subscribers')))
+        self._bag = bag
+        self._evaluation = None  # a hmp_ros.live_evaluation.LiveEvaluation when evaluating
+        self.report: Optional[Dict[str, Any]] = None
+        self.report_dir: Optional[Path] = None
+        self.invalid_messages = 0
+        self._finished_ns: Optional[int] = None
+        if param('evaluate'):
+            self._setup_evaluation(param)
 
         self._states_pub = self.create_publisher(
             JointState, JOINT_STATES_TOPIC,
@@ -101,10 +169,66 @@ class BagPlayer(Node):
             f'replaying {len(self._recording)} states from {bag} '
             f'at x{self._schedule.rate_scale:g}{" (looping)" if self._schedule.loop else ""}')
 
+    def _setup_evaluation(self, param) -> None:
+        from hmp_ros.live_evaluation import LiveEvaluation
+
+        if self._schedule.loop:
+            raise BagPlayerError('evaluate:=true needs loop:=false (looped stamps are not in '
+                                 'the bag)')
+        grace = float(param('evaluate_grace_s'))
+        if not grace >= 0.0:
+            raise BagPlayerError(f'evaluate_grace_s must be >= 0, got {grace}')
+        self._grace_ns = int(round(grace * 1e9))
+        try:
+            self._evaluation = LiveEvaluation.from_recording(
+                self._recording, horizons_ms=list(param('horizons_ms')),
+                robot_radius=float(param('robot_radius')),
+                safety_distance=float(param('safety_distance')), frame_id=FRAME_ID)
+        except ValueError as err:
+            raise BagPlayerError(f'cannot evaluate: {err}') from err
+        self.report_dir = Path(param('report') or DEFAULT_REPORT_DIR).resolve()
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC,
+                                 lambda msg: self._on_trajectory(msg, False), qos)
+        self.create_subscription(JointTrajectory, NETWORK_TRAJECTORY_TOPIC,
+                                 lambda msg: self._on_trajectory(msg, True), qos)
+        self.create_subscription(PathMsg, PLANNED_PATH_TOPIC, self._on_plan, qos)
+
+    @property
+    def evaluating(self) -> bool:
+        return self._evaluation is not None
+
     @property
     def done(self) -> bool:
-        """True when every frame has been published (never when looping)."""
-        return self._schedule.finished
+        """True when every frame has been published (never when looping) and, when
+        evaluating, the report has been made."""
+        return self._schedule.finished and (not self.evaluating or self.report is not None)
+
+    def _invalid(self, what: str, err: Exception) -> None:
+        self.invalid_messages += 1
+        self.get_logger().warning(f'invalid {what} ignored ({self.invalid_messages} so far): '
+                                  f'{err}', throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _on_trajectory(self, msg: JointTrajectory, network: bool) -> None:
+        wall = time.monotonic_ns()
+        try:
+            stamp, times, states = joint_trajectory_to_arrays(msg)
+            self._evaluation.trajectory_received(stamp, times, states, wall, network=network)
+        except (ValueError, TypeError, AttributeError) as err:
+            self._invalid(NETWORK_TRAJECTORY_TOPIC if network else TRAJECTORY_TOPIC, err)
+
+    def _on_plan(self, msg: PathMsg) -> None:
+        wall = time.monotonic_ns()
+        try:
+            frame_id, stamps, positions, _ = path_to_arrays(msg)
+            if not self._evaluation.plan_received(frame_id, stamp_to_ns(msg.header.stamp),
+                                                  stamps, positions, wall) \
+                    and frame_id != FRAME_ID:
+                self.get_logger().warning(
+                    f'{PLANNED_PATH_TOPIC} in frame {frame_id!r} not scored: the bag is in '
+                    f'{FRAME_ID!r}', throttle_duration_sec=LOG_THROTTLE_S)
+        except (ValueError, TypeError, AttributeError) as err:
+            self._invalid(PLANNED_PATH_TOPIC, err)
 
     @property
     def published(self) -> int:
@@ -116,13 +240,46 @@ class BagPlayer(Node):
             if self._states_pub.get_subscription_count() < self._wait_for:
                 return
             self._schedule.start(now)
+        if self._finished_ns is not None:
+            # Evaluating: the last predictions may still be on their way.
+            if now - self._finished_ns >= self._grace_ns:
+                self._timer.cancel()
+                self.finish_evaluation()
+            return
         for frame in self._schedule.due(now, limit=MAX_FRAMES_PER_TICK):
             self._states_pub.publish(array_to_joint_state(
                 JointState, frame.stamp_ns, self._recording.states[frame.index],
                 STATE_NAMES, FRAME_ID))
+            if self._evaluation is not None:
+                self._evaluation.frame_published(frame.stamp_ns, time.monotonic_ns())
         if self._schedule.finished:
-            self._timer.cancel()
             self.get_logger().info(f'playback finished: {self._schedule.emitted} states')
+            if self._evaluation is None:
+                self._timer.cancel()
+            else:
+                self._finished_ns = now
+
+    def finish_evaluation(self) -> Dict[str, Any]:
+        """Score what arrived, write report.json and plots, print the table."""
+        from hmp_ros.evaluation.report import format_table, write_report
+        from hmp_ros.live_evaluation import format_live
+
+        report = self._evaluation.report()
+        report['live'].update({'bag': str(self._bag), 'rate_scale': self._schedule.rate_scale,
+                               'grace_s': self._grace_ns / 1e9,
+                               'invalid_messages': self.invalid_messages})
+        try:
+            written = write_report(report, self.report_dir)
+        except OSError as err:
+            raise BagPlayerError(f'cannot write the report into {self.report_dir}: {err}') \
+                from err
+        print(f'\nreplay of {self._bag}: error [m] by horizon, {report["n_windows"]} windows')
+        print(format_table(report))
+        print(format_live(report), flush=True)
+        for path in written:
+            self.get_logger().info(f'wrote {path}')
+        self.report = report
+        return report
 
     def flush(self, timeout_s: float = 2.0) -> bool:
         """Wait until reliable subscribers acknowledged everything published."""
