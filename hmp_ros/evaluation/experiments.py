@@ -276,7 +276,7 @@ def crossing(predictor, motions, config, max_windows=None) -> Tuple[Dict, Dict]:
         start_xy, goal_xy = crossing_robot_task(window.truth_points[:, pelvis], horizon)
         heading = np.arctan2(*(goal_xy - start_xy)[::-1])
         robot_start = np.array([start_xy[0], start_xy[1], heading])   # x, y, yaw
-        rollout = _rollout(predictor, window, horizon)
+        rollout = predictor.prepare(window.observed)
         record = {'window': window, 'robot_start': start_xy, 'robot_goal': goal_xy}
         for key, joint in (('without_joint', False), ('with_joint', True)):
             out = plan_crossing(rollout, window.key_points_fn(), goal, robot, robot_start,

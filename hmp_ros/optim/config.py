@@ -32,6 +32,8 @@ class Weights:
     robot_obstacle: float = 1.0     # lambda_5  c_Ro
     robot_smoothness: float = 1.0   # lambda_6  c_smooth
     human_robot: float = 1.0e5      # lambda_7  c_j
+    robot_velocity: float = 0.0     # c_v = sum_t |x_t - x_{t-1}|^2 (not in the paper; see optimization.yaml)
+    robot_speed: float = 0.0        # c_s: squared hinge on steps beyond the URDF velocity limits
 
 
 @dataclass(frozen=True)
@@ -40,10 +42,17 @@ class HumanRobotConfig:
     alpha: float = 5.0     # 1/m, for form 'paper'
     planar: bool = True    # distances in x-y only (a mobile base and a walking human)
     buffer: float = 0.15   # m: the margin form acts below safety_distance + buffer
+    human_points: str = 'rigid'   # 'rigid' or 'full' (see MotionProblem._human_points_for_joint)
+
+
+SOLVER_METHODS = ('gauss_newton', 'lbfgs')
+HUMAN_POINTS = ('rigid', 'full')
+DELTA_CHANNELS = ('all', 'base_xy')
 
 
 @dataclass(frozen=True)
 class SolverConfig:
+    method: str = 'gauss_newton'            # or 'lbfgs' (the reference)
     max_iterations: int = 100
     max_evaluations: Optional[int] = None   # default 2.5 x max_iterations
     wall_time: Optional[float] = None       # seconds; None = no limit
@@ -52,6 +61,13 @@ class SolverConfig:
     lr: float = 1.0
     tolerance_grad: float = 1e-7
     tolerance_change: float = 1e-9
+    # Gauss-Newton / Levenberg-Marquardt (hmp_ros.optim.gauss_newton)
+    damping: float = 1e-3                   # initial LM damping (added to the Hessian's diagonal)
+    tolerance_cost: float = 1e-4            # stop when a step lowers the cost by less than this share
+    delta_knots: int = 0                    # 0: delta per step; K >= 2: K knots, linearly interpolated
+    delta_channels: str = 'all'             # 'all' or 'base_xy' (x, y of the base only)
+    joint_rounds: int = 3                   # robot/human block rounds of a joint solve
+    max_robot_step: Optional[float] = 0.2   # m (rad) a robot coordinate may move per step; None: no limit
 
 
 @dataclass(frozen=True)
@@ -139,20 +155,37 @@ def _check(cls, name, value, key):
             if value not in HUMAN_ROBOT_FORMS:
                 raise ConfigError(f'{key} must be one of {HUMAN_ROBOT_FORMS}, got {value!r}')
             return value
+        if name == 'human_points':
+            if value not in HUMAN_POINTS:
+                raise ConfigError(f'{key} must be one of {HUMAN_POINTS}, got {value!r}')
+            return value
         if name == 'planar':
             if not isinstance(value, bool):
                 raise ConfigError(f'{key} must be true or false, got {value!r}')
             return value
         return _number(value, key, positive=name == 'alpha', nonnegative=True)
     if cls is SolverConfig:
+        if name == 'delta_channels':
+            if value not in DELTA_CHANNELS:
+                raise ConfigError(f'{key} must be one of {DELTA_CHANNELS}, got {value!r}')
+            return value
+        if name == 'method':
+            if value not in SOLVER_METHODS:
+                raise ConfigError(f'{key} must be one of {SOLVER_METHODS}, got {value!r}')
+            return value
+        if name == 'delta_knots':
+            value = _number(value, key, nonnegative=True, integer=True)
+            if value == 1:
+                raise ConfigError(f'{key} must be 0 (per step) or at least 2, got 1')
+            return value
         if name == 'line_search':
             if value not in (None, 'strong_wolfe'):
                 raise ConfigError(f"{key} must be 'strong_wolfe' or null, got {value!r}")
             return value
-        if name in ('max_evaluations', 'wall_time') and value is None:
+        if name in ('max_evaluations', 'wall_time', 'max_robot_step') and value is None:
             return None
-        integer = name in ('max_iterations', 'max_evaluations', 'history_size')
-        return _number(value, key, positive=True, integer=integer)
+        integer = name in ('max_iterations', 'max_evaluations', 'history_size', 'joint_rounds')
+        return _number(value, key, positive=name != 'damping', nonnegative=True, integer=integer)
     # OptimizationConfig scalars
     if name == 'smoothness':
         if value not in SMOOTHNESS_VARIANTS:

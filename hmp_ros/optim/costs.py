@@ -168,3 +168,37 @@ def smoothness_cost(x: torch.Tensor, start: Optional[torch.Tensor] = None,
         x = x - torch.as_tensor(start, dtype=x.dtype, device=x.device).reshape(1, -1)
     k = matrix if matrix is not None else smoothness_matrix(x.shape[0], variant, x.dtype, x.device)
     return (x * (k @ x)).sum()
+
+
+def velocity_matrix(n: int, dtype=torch.float64, device=None) -> torch.Tensor:
+    """D1^T D1 for first differences with the step before the trajectory held fixed."""
+    d = torch.eye(n, dtype=dtype, device=device)
+    if n > 1:
+        d[torch.arange(1, n), torch.arange(n - 1)] = -1.0
+    return d.T @ d
+
+
+def velocity_cost(x: torch.Tensor, start: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """c_v = sum_t |x_t - x_{t-1}|^2 with x_{-1} = ``start`` (0 if None): the robot's
+    kinetic energy per step, which makes a long detour cost what it should."""
+    if x.dim() != 2:
+        raise ValueError(f'x must be (T, n), got {tuple(x.shape)}')
+    prev = torch.zeros_like(x[:1]) if start is None else \
+        torch.as_tensor(start, dtype=x.dtype, device=x.device).reshape(1, -1)
+    steps = x - torch.cat((prev, x[:-1]), dim=0)
+    return (steps * steps).sum()
+
+
+def speed_limit_cost(x: torch.Tensor, start: Optional[torch.Tensor], limit: torch.Tensor
+                     ) -> torch.Tensor:
+    """sum_t sum_j max(0, |x_tj - x_{t-1,j}| - limit_j)^2: a squared hinge on each
+    coordinate's step beyond its limit (per step, e.g. the URDF velocity limit
+    times the step time); ``start`` is x_{-1}."""
+    if x.dim() != 2:
+        raise ValueError(f'x must be (T, n), got {tuple(x.shape)}')
+    prev = torch.zeros_like(x[:1]) if start is None else \
+        torch.as_tensor(start, dtype=x.dtype, device=x.device).reshape(1, -1)
+    steps = x - torch.cat((prev, x[:-1]), dim=0)
+    limit = torch.as_tensor(limit, dtype=x.dtype, device=x.device).reshape(1, -1)
+    excess = (steps.abs() - limit).clamp_min(0)
+    return (excess * excess).sum()

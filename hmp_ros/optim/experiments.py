@@ -40,7 +40,8 @@ def _start_points(key_points_fn: KeyPointsFn, current_state) -> Optional[torch.T
 
 def _goal_weights_only(config: OptimizationConfig) -> OptimizationConfig:
     return config.with_weights(obstacle=0.0, robot_goal=0.0, robot_obstacle=0.0,
-                               robot_smoothness=0.0, human_robot=0.0)
+                               robot_smoothness=0.0, human_robot=0.0,
+                               robot_velocity=0.0)
 
 
 def optimize_goal(rollout: Rollout, key_points_fn: KeyPointsFn, goal_point, key_index: int,
@@ -70,7 +71,7 @@ def optimize_goal_obstacle(rollout: Rollout, key_points_fn: KeyPointsFn, goal_po
     human = HumanTask(rollout, key_points_fn, horizon, goal=goal_point, goal_index=key_index,
                       start_points=_start_points(key_points_fn, current_state))
     cfg = config.with_weights(robot_goal=0.0, robot_obstacle=0.0, robot_smoothness=0.0,
-                              human_robot=0.0)
+                              human_robot=0.0, robot_velocity=0.0)
     problem = MotionProblem(cfg, human, scene=scene, dtype=dtype)
     result = problem.solve(init)
     return result.aux['states'], result
@@ -136,7 +137,8 @@ def plan_crossing(rollout: Rollout, key_points_fn: KeyPointsFn, human_goal, robo
                   robot_start, robot_goal, horizon: int, config: OptimizationConfig,
                   joint: bool = True, *, current_state=None, robot_frame: Optional[str] = None,
                   scene: Optional[Scene] = None, init: Optional[Variables] = None,
-                  dtype: Optional[torch.dtype] = None) -> Dict[str, Any]:
+                  dtype: Optional[torch.dtype] = None, batched: Optional[bool] = None
+                  ) -> Dict[str, Any]:
     """Joint human-robot planning of the crossing experiment.
 
     The human (delta) and the robot (x) are optimised together with the
@@ -148,7 +150,9 @@ def plan_crossing(rollout: Rollout, key_points_fn: KeyPointsFn, human_goal, robo
     from delta = 0 and the robot's straight line. ``robot_start`` is the
     robot's configuration (nq,).
 
-    ``scene`` adds the obstacle terms for both agents (c_o, c_Ro).
+    ``scene`` adds the obstacle terms for both agents (c_o, c_Ro). ``batched``:
+    the rollout takes a batch of delta (default: True for a
+    :class:`~hmp_ros.model.predictor.PreparedRollout`).
 
     Returns a dict with ``human_states`` (T, 66), ``human_points`` (T, 9, 3),
     ``robot_trajectory`` (T, nq), ``robot_points`` (T, 3), ``robot_initial``
@@ -168,9 +172,12 @@ def plan_crossing(rollout: Rollout, key_points_fn: KeyPointsFn, human_goal, robo
     * ``human_goal_error`` / ``robot_goal_error``: distance of the last
       pelvis / robot frame position to its goal (over the goal's dims).
     """
+    if batched is None:
+        from hmp_ros.model.predictor import PreparedRollout
+        batched = isinstance(rollout, PreparedRollout)
     start_points = _start_points(key_points_fn, current_state)
     human = HumanTask(rollout, key_points_fn, horizon, goal=human_goal, goal_index=PELVIS,
-                      start_points=start_points)
+                      start_points=start_points, batched=batched)
     task = RobotTask(robot, robot_start, goal=robot_goal, frame=robot_frame)
     cfg = config if joint else config.with_weights(human_robot=0.0)
     problem = MotionProblem(cfg, human, task, scene=scene, dtype=dtype)

@@ -44,12 +44,18 @@ class HumanTask:
     ``goal`` (3 values, or 2 for x-y) is for key point ``goal_index`` at the
     last step; ``start_points`` (9, 3) are the key points now (they anchor
     the arc lengths); ``obstacle_points`` picks the key points kept off
-    obstacles (default: all 9).
+    obstacles (default: all 9). ``batched``: ``rollout`` also takes a batch
+    (B, T, 66) of delta and returns (B, T, 66) states (e.g. a
+    :class:`~hmp_ros.model.predictor.PreparedRollout`); the Gauss-Newton
+    solver then gets its Jacobian rows from one batched pass.
+    ``reference_states`` (T, 66), if known, are ``rollout(0)`` (the network's
+    own prediction): it saves the problem that rollout.
     """
 
     def __init__(self, rollout: Rollout, key_points_fn: KeyPointsFn, horizon: int,
                  goal=None, goal_index: int = KEY_POINT_INDEX['rWrist'], start_points=None,
-                 obstacle_points: Optional[Sequence[int]] = None):
+                 obstacle_points: Optional[Sequence[int]] = None, batched: bool = False,
+                 reference_states: Optional[torch.Tensor] = None):
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f'horizon must be a positive integer, got {horizon!r}')
         if not 0 <= int(goal_index) < len(KEY_POINTS):
@@ -62,6 +68,15 @@ class HumanTask:
         self.start_points = start_points
         self.obstacle_points = list(range(len(KEY_POINTS))) if obstacle_points is None \
             else [int(i) for i in obstacle_points]
+        self.batched = bool(batched)
+        self.reference_states = None if reference_states is None else \
+            torch.as_tensor(reference_states).detach()
+
+    def batch_rollout(self, delta: torch.Tensor) -> torch.Tensor:
+        """(B, T, 66) delta -> (B, T, 66) states: one batched call, or row by row."""
+        if self.batched:
+            return self.rollout(delta)
+        return torch.stack([self.rollout(row) for row in delta.unbind(0)])
 
 
 class RobotTask:
@@ -73,7 +88,8 @@ class RobotTask:
     position of that frame (3 values, or 2 for x-y).
     """
 
-    def __init__(self, robot: RobotModel, start, goal=None, frame: Optional[str] = None):
+    def __init__(self, robot: RobotModel, start, goal=None, frame: Optional[str] = None,
+                 step_time: float = 1.0 / 30.0):
         self.robot = robot
         self.start = np.asarray(start, dtype=np.float64).reshape(-1)
         if self.start.size != robot.nq:
@@ -87,6 +103,11 @@ class RobotTask:
         if self.goal is not None and self.goal.size not in (2, 3):
             raise ValueError(f'robot goal must have 2 or 3 values, got {self.goal.size}')
         self.radius = robot.frame_radius(self.frame)
+        if not (np.isfinite(step_time) and step_time > 0):
+            raise ValueError(f'step_time must be a positive number of seconds, got {step_time!r}')
+        # Largest change of each coordinate per step (URDF velocity limits; none: unlimited).
+        limits = robot.velocity_limits
+        self.step_limit = np.where(np.isfinite(limits) & (limits > 0), limits * step_time, np.inf)
         self._goal_q: Optional[np.ndarray] = None
 
     def goal_configuration(self) -> np.ndarray:
@@ -143,7 +164,11 @@ class MotionProblem:
             self._robot_start_point = _tensor(robot.start_position(), self.dtype, 'robot start point')
             self._robot_goal = None if robot.goal is None else _tensor(robot.goal, self.dtype, 'robot goal')
             self._K = costs.smoothness_matrix(self.horizon, config.smoothness, self.dtype)
+            finite = np.isfinite(robot.step_limit)
+            self._step_limit = torch.as_tensor(np.where(finite, robot.step_limit, 1e9), dtype=self.dtype) \
+                if finite.any() else None
         self._fixed_human: Optional[Dict[str, torch.Tensor]] = None
+        self._rigid_offsets: Optional[torch.Tensor] = None
         self._fixed_robot: Optional[torch.Tensor] = None
 
     # --------------------------------------------------------------- variables
@@ -163,12 +188,18 @@ class MotionProblem:
         return out
 
     # -------------------------------------------------------------- evaluation
-    def _human(self, delta: Optional[torch.Tensor]) -> Dict[str, torch.Tensor]:
+    def _human(self, delta: Optional[torch.Tensor], states: Optional[torch.Tensor] = None
+               ) -> Dict[str, torch.Tensor]:
+        if states is not None:
+            states = states.to(self.dtype)
+            return {'states': states, 'key_points': self.human.key_points_fn(states).to(self.dtype)}
         if delta is None:
             if self._fixed_human is None:
                 with torch.no_grad():
                     # clone(): the rollout may return inference-mode tensors
-                    states = self.human.rollout(self.zero_delta()).clone()
+                    states = self.human.rollout(self.zero_delta()).clone() \
+                        if self.human.reference_states is None else \
+                        self.human.reference_states.to(self.dtype).clone()
                     points = self.human.key_points_fn(states).clone()
                 self._fixed_human = {'states': states, 'key_points': points}
             return self._fixed_human
@@ -183,15 +214,64 @@ class MotionProblem:
         """Centre distance below which the 'margin' form acts (robot radius + safety + buffer)."""
         return self.robot.radius + self.config.safety_distance + self.config.human_robot.buffer
 
-    def evaluate(self, variables: Variables) -> Evaluation:
-        """Total cost and its (unweighted) terms at ``variables``."""
+    def _human_points_for_joint(self, human: Dict[str, torch.Tensor]) -> torch.Tensor:
+        """The human key points as c_j sees them (``human_robot.human_points``).
+
+        'full': the key points themselves. 'rigid': the body of the reference
+        prediction (delta = 0, computed once per problem) carried along by the
+        base translation of the current one, ``base_t + (p0_t - base0_t)``: a
+        function of delta through the base translation only. c_j then moves
+        the human as a rigid body, whose response to delta the Gauss-Newton
+        model captures (every delta_k's base part shifts the key points at
+        steps t >= k), while a full-body c_j would also push through every
+        joint angle, where the model has only lambda_1 of curvature.
+        """
+        if self.config.human_robot.human_points == 'full':
+            return human['key_points']
+        return human['states'][:, None, :3] + self._rigid()
+
+    def _rigid(self) -> torch.Tensor:
+        """(T, 9, 3) key points relative to the base in the reference prediction."""
+        if self._rigid_offsets is None:
+            reference = self._human(None)
+            self._rigid_offsets = (reference['key_points']
+                                   - reference['states'][:, None, :3]).detach()
+        return self._rigid_offsets
+
+    def block(self, human_states: Optional[torch.Tensor] = None,
+              robot_x: Optional[torch.Tensor] = None) -> 'MotionProblem':
+        """This problem with the human held at ``human_states`` (T, 66) and/or the
+        robot at ``robot_x`` (T, nq): the blocks of a block-coordinate solve.
+        The costs are this problem's (c_j keeps its reference body)."""
+        import copy
+        if self.human is not None and self.config.human_robot.human_points == 'rigid':
+            self._rigid()
+        out = copy.copy(self)
+        if human_states is not None:
+            states = human_states.detach().to(self.dtype)
+            with torch.no_grad():
+                points = self.human.key_points_fn(states).to(self.dtype)
+            out.optimize_human = False
+            out._fixed_human = {'states': states, 'key_points': points}
+        if robot_x is not None:
+            out.optimize_robot = False
+            out._fixed_robot = robot_x.detach().to(self.dtype)
+        return out
+
+    def evaluate(self, variables: Variables, human_states: Optional[torch.Tensor] = None
+                 ) -> Evaluation:
+        """Total cost and its (unweighted) terms at ``variables``.
+
+        ``human_states`` (T, 66), if given, are the rollout of ``variables['delta']``
+        computed by the caller (the Gauss-Newton solver batches it).
+        """
         w, cfg = self._w, self.config
         terms: Dict[str, torch.Tensor] = {}
         aux: Dict[str, torch.Tensor] = {}
         delta = variables.get('delta')
         points = None
         if self.human is not None:
-            human = self._human(delta)
+            human = self._human(delta, human_states)
             points = human['key_points']
             aux.update(human)
             if delta is not None and w.control > 0:
@@ -218,15 +298,22 @@ class MotionProblem:
                     robot_points, self.scene.sdf, cfg.alpha, self._robot_start_point, self.robot.radius)
             if 'x' in variables and w.robot_smoothness > 0:
                 terms['robot_smoothness'] = costs.smoothness_cost(x, self._robot_start, matrix=self._K)
+            if 'x' in variables and w.robot_velocity > 0:
+                terms['robot_velocity'] = costs.velocity_cost(x, self._robot_start)
+            if 'x' in variables and w.robot_speed > 0 and self._step_limit is not None:
+                terms['robot_speed'] = costs.speed_limit_cost(x, self._robot_start, self._step_limit)
             if points is not None and w.human_robot > 0:
                 hr = cfg.human_robot
+                joint_points = self._human_points_for_joint(human)
+                aux['joint_points'] = joint_points
                 terms['human_robot'] = costs.human_robot_cost(
-                    points, robot_points, alpha=hr.alpha, human_start=self._start_points,
+                    joint_points, robot_points, alpha=hr.alpha, human_start=self._start_points,
                     robot_start=self._robot_start_point, planar=hr.planar, form=hr.form,
                     margin=self.human_robot_margin() if hr.form == 'margin' else None)
         weight = {'control': w.control, 'goal': w.goal, 'obstacle': w.obstacle,
                   'robot_goal': w.robot_goal, 'robot_obstacle': w.robot_obstacle,
-                  'robot_smoothness': w.robot_smoothness, 'human_robot': w.human_robot}
+                  'robot_smoothness': w.robot_smoothness, 'human_robot': w.human_robot,
+                  'robot_velocity': w.robot_velocity, 'robot_speed': w.robot_speed}
         if terms:
             total = sum(weight[k] * v for k, v in terms.items())
         else:
@@ -257,5 +344,8 @@ class MotionProblem:
         variables). If the guard trips, ``fallback`` is returned: by default the
         unoptimised variables (delta = 0, the robot's straight line); pass e.g.
         the previous robot plan to keep it instead."""
-        return solve(self.evaluate, self._complete(init, 'initial'),
-                     self._complete(fallback, 'fallback'), self.config.solver)
+        init, fallback = self._complete(init, 'initial'), self._complete(fallback, 'fallback')
+        if self.config.solver.method == 'gauss_newton':
+            from .gauss_newton import solve_gauss_newton
+            return solve_gauss_newton(self, init, fallback, self.config.solver)
+        return solve(self.evaluate, init, fallback, self.config.solver)

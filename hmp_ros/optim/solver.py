@@ -38,7 +38,7 @@ class Evaluation:
 
 @dataclass
 class SolveResult:
-    status: str            # converged | max_iterations | max_evaluations | time_budget | fallback
+    status: str            # converged | stalled | max_iterations | max_evaluations | time_budget | fallback
     iterations: int
     evaluations: int
     wall_time: float       # seconds, the whole call

@@ -151,6 +151,11 @@ class RobotModel:
     def upper_limits(self) -> np.ndarray:
         return np.array(self.model.upperPositionLimit)
 
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """(nq,) URDF velocity limits (m/s or rad/s; 0 or inf where the URDF gives none)."""
+        return np.array(self.model.velocityLimit, dtype=np.float64)
+
     def neutral(self) -> np.ndarray:
         return np.array(self._pin.neutral(self.model))
 

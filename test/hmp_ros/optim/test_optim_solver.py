@@ -17,7 +17,7 @@ from hmp_ros.skeleton import KEY_POINT_INDEX
 torch.set_num_threads(1)
 WRIST = KEY_POINT_INDEX['rWrist']
 PELVIS = KEY_POINT_INDEX['pelvis']
-CONFIG = OptimizationConfig()
+CONFIG = OptimizationConfig().with_solver(method="lbfgs")  # the reference solver
 
 
 def wrist_goal(roll, key_points, horizon, offset=(0.1, -0.2, 0.35)):

@@ -1,0 +1,627 @@
+"""Gauss-Newton / Levenberg-Marquardt for c(delta, x), fast enough for every cycle.
+
+Nearly every term of the paper's cost is a weighted sum of squared
+residuals: control ||delta||^2, the goals ||p - p*||^2, the robot's
+smoothness ||D (x - x_0)||^2 and the margin form of the human-robot term
+max(0, m - d)^2. For such a cost the Gauss-Newton model
+
+    c(v + d) ~ c(v) + g^T d + 1/2 d^T H d,   H = D_0 + U^T U
+
+is accurate, and its minimiser d = -(H + mu I)^-1 g reaches in one to three
+steps what L-BFGS reaches in tens of evaluations. Here
+
+* ``g`` is the exact gradient of the whole cost (every term, the
+  exponential obstacle terms included), from one backward pass;
+* ``D_0`` holds the terms that are linear in the variables, exactly:
+  2 lambda_1 B^T B for delta (B = I, or the knot interpolation) and
+  2 lambda_6 D^T D (+ the velocity term's 2 lambda_v D_1^T D_1) for the robot
+  trajectory, each a small matrix times the identity over the coordinates;
+* ``U`` has one row per nonlinear residual, scaled by sqrt(2 lambda):
+  the human goal's rows are exact, from a batched pass (row 0 of the batch
+  is the cost, rows 1..k each one goal coordinate, all differentiated by the
+  same backward pass, so they cost about one rollout); the robot goal and the
+  robot side of the human-robot rows come from Pinocchio's Jacobians; the
+  human side of the human-robot rows (c_j sees the human as a rigid body
+  moved by its base, see ``MotionProblem._human_points_for_joint``) takes
+  the base translation's direct path (delta_k shifts every later key point
+  by its base part) and leaves out the network's reaction: an approximation
+  of H only, g stays exact, so the iteration still converges to a minimum
+  of the true cost;
+* the step solves (D_0 + mu I + U^T U) d = -g by the Woodbury identity: only
+  an m x m system for m residual rows, whatever the number of variables.
+
+A step is kept when the cost evaluated at the new point (one plain rollout)
+is lower, and mu shrinks; otherwise mu grows and the step is solved again.
+Budgets: ``max_iterations`` linearisations, ``max_evaluations`` rollouts
+and ``wall_time`` seconds (no pass is started that the measured pass times
+say would overrun it). The point returned has always been evaluated, so
+its cost and states are exact. The guard is that of :mod:`.solver`:
+non-finite values return the fallback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Dict, Mapping, Optional, Tuple
+
+import torch
+
+from .config import SolverConfig
+from .solver import Evaluation, SolveResult, Variables
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .problem import MotionProblem
+
+MU_MIN = 1e-9
+MU_MAX = 1e9
+MAX_RETRIES = 10
+MU_GROWTH = 8.0
+
+
+def knot_basis(horizon: int, knots: int, dtype=torch.float64) -> Optional[torch.Tensor]:
+    """(T, K) linear interpolation from K knots spread over T steps (None: K = 0 or >= T)."""
+    if knots == 0 or knots >= horizon:
+        return None
+    if knots < 2:
+        raise ValueError(f'knots must be 0 or at least 2, got {knots}')
+    t = torch.arange(horizon, dtype=dtype)[:, None]
+    tau = torch.linspace(0, horizon - 1, knots, dtype=dtype)[None, :]
+    spacing = (horizon - 1) / (knots - 1)
+    return (1 - (t - tau).abs() / spacing).clamp_min(0)
+
+
+@dataclass
+class _Linearisation:
+    cost: float
+    grad: torch.Tensor        # (n,) float64, exact gradient in the solver's variables
+    rows: torch.Tensor        # (m, n) float64, scaled residual Jacobian rows
+    evaluation: Evaluation
+    base_jacobian: Optional[torch.Tensor] = None   # (nz, T, 2): d human base xy / d z (FD mode)
+
+
+BASE_XY = (0, 1)
+FD_STEP = 1e-3   # finite-difference step of the base-xy parameters (m per frame)
+
+
+class _Layout:
+    """The solver's flat variable vector: z (K, C) for delta, then x (T, nq).
+
+    delta = B z on the C channels ``channels`` (all 66, or the base's x, y),
+    zero on the others. With all channels the human goal's rows come from a
+    batched backward pass; with the base's x, y (a few parameters) every
+    human-side row comes from finite differences in the same batched pass,
+    which captures the network's reaction to a push (a person pushed sideways
+    keeps some of the push as momentum).
+    """
+
+    def __init__(self, problem: 'MotionProblem', basis: Optional[torch.Tensor],
+                 channels: Tuple[int, ...]):
+        self.problem = problem
+        self.basis = basis
+        self.horizon = problem.horizon
+        self.channels = tuple(channels)
+        self.finite_differences = len(self.channels) < 66
+        self.nz = 0
+        self.knots = self.horizon if basis is None else basis.shape[1]
+        if problem.optimize_human:
+            self.nz = self.knots * len(self.channels)
+        self.nq = problem.robot.robot.nq if problem.optimize_robot else 0
+        self.nx = self.horizon * self.nq
+        self.n = self.nz + self.nx
+
+    def delta(self, z: torch.Tensor) -> torch.Tensor:
+        """(..., K, C) -> (..., T, 66)."""
+        inner = z if self.basis is None else torch.einsum('tk,...kc->...tc',
+                                                          self.basis.to(z.dtype), z)
+        if len(self.channels) == 66:
+            return inner
+        out = torch.zeros(inner.shape[:-1] + (66,), dtype=z.dtype)
+        out[..., list(self.channels)] = inner
+        return out
+
+    def z_from_delta(self, delta: torch.Tensor) -> torch.Tensor:
+        picked = delta[:, list(self.channels)]
+        if self.basis is None:
+            return picked.clone()
+        b = self.basis.to(torch.float64)
+        z = torch.linalg.lstsq(b, picked.to(torch.float64)).solution
+        return z.to(delta.dtype)
+
+    def z_rows(self, delta_rows: torch.Tensor) -> torch.Tensor:
+        """(m, T, 66) rows in delta -> (m, K, C) rows in z (chain rule through B)."""
+        picked = delta_rows[..., list(self.channels)]
+        if self.basis is None:
+            return picked
+        return torch.einsum('tk,mtc->mkc', self.basis.to(delta_rows.dtype), picked)
+
+    def flat(self, z: Optional[torch.Tensor], x: Optional[torch.Tensor]) -> torch.Tensor:
+        parts = []
+        if self.nz:
+            parts.append(z.reshape(-1).to(torch.float64))
+        if self.nx:
+            parts.append(x.reshape(-1).to(torch.float64))
+        return torch.cat(parts)
+
+    def split(self, v: torch.Tensor) -> Tuple[Optional[torch.Tensor], Optional[torch.Tensor]]:
+        z = v[:self.nz].reshape(self.knots, len(self.channels)) if self.nz else None
+        x = v[self.nz:].reshape(self.horizon, self.nq) if self.nx else None
+        return z, x
+
+    def variables(self, z, x, dtype) -> Variables:
+        out = {}
+        if self.nz:
+            out['delta'] = self.delta(z.to(dtype))
+        if self.nx:
+            out['x'] = x.to(dtype)
+        return out
+
+
+class _Prior:
+    """D_0 + mu I: block matrices M (small) times the identity over coordinates."""
+
+    def __init__(self, layout: _Layout, problem: 'MotionProblem'):
+        w = problem.config.weights
+        self.layout = layout
+        self.mz = None
+        self.mx = None
+        if layout.nz:
+            b = layout.basis if layout.basis is not None else None
+            btb = torch.eye(layout.knots, dtype=torch.float64) if b is None else b.T @ b
+            self.mz = 2 * w.control * btb
+        if layout.nx:
+            k = problem._K.to(torch.float64) if w.robot_smoothness > 0 else None
+            if k is not None and problem.config.smoothness != 'free_end':
+                # The printed K is indefinite: its second-difference part D^T D instead.
+                from .costs import smoothness_matrix
+                k = smoothness_matrix(layout.horizon, 'free_end', torch.float64)
+            self.mx = (2 * w.robot_smoothness * k) if k is not None else \
+                torch.zeros(layout.horizon, layout.horizon, dtype=torch.float64)
+            if w.robot_velocity > 0:
+                from .costs import velocity_matrix
+                self.mx = self.mx + 2 * w.robot_velocity * velocity_matrix(layout.horizon)
+
+    def inverse(self, damping: Tuple[float, float]
+                ) -> Tuple[Optional[torch.Tensor], Optional[torch.Tensor]]:
+        """(M + damping I)^-1 of each block (absolute damping per block)."""
+        inv = []
+        for m, d in zip((self.mz, self.mx), damping):
+            if m is None:
+                inv.append(None)
+            else:
+                inv.append(torch.linalg.inv(m + d * torch.eye(m.shape[0], dtype=m.dtype)))
+        return inv[0], inv[1]
+
+    def scales(self) -> Tuple[float, float]:
+        """Per block, the largest diagonal entry of D_0: mu is relative to it.
+
+        Relative to the prior blocks only, not to U^T U: the robot goal's row
+        alone has a diagonal entry 2 lambda_4 (about 2000) at the last step, and
+        damping every robot coordinate by that would freeze the robot and hand
+        all the avoidance to the human (whose delta can move cheaply).
+        """
+        out = []
+        for m in (self.mz, self.mx):
+            out.append(max(float(m.diagonal().max()), 1e-12) if m is not None else 1.0)
+        return out[0], out[1]
+
+    def apply_inverse(self, inv, v: torch.Tensor) -> torch.Tensor:
+        """(D_0 + mu)^-1 applied to v (..., n)."""
+        lay = self.layout
+        iz, ix = inv
+        lead = v.shape[:-1]
+        parts = []
+        if lay.nz:
+            vz = v[..., :lay.nz].reshape(lead + (lay.knots, len(lay.channels)))
+            parts.append(torch.einsum('ij,...jc->...ic', iz, vz).reshape(lead + (lay.nz,)))
+        if lay.nx:
+            vx = v[..., lay.nz:].reshape(lead + (lay.horizon, lay.nq))
+            parts.append(torch.einsum('ij,...jc->...ic', ix, vx).reshape(lead + (lay.nx,)))
+        return torch.cat(parts, dim=-1)
+
+
+def _step(prior: _Prior, lin: _Linearisation, mu: float,
+          max_robot_step: Optional[float] = None) -> torch.Tensor:
+    """See :func:`_gauss_newton_step`; then the trust region (see below)."""
+    d = _gauss_newton_step(prior, lin, mu)
+    if max_robot_step is None:
+        return d
+    lay = prior.layout
+    largest = float(d[lay.nz:].abs().max()) if lay.nx else 0.0
+    if lin.base_jacobian is not None and lay.nz:
+        # The linear model's change of the human's base path, in metres.
+        moved = torch.einsum('ftd,f->td', lin.base_jacobian, d[:lay.nz])
+        largest = max(largest, float(moved.abs().max()))
+    if largest > max_robot_step:
+        d = d * (max_robot_step / largest)
+    return d
+
+
+def _gauss_newton_step(prior: _Prior, lin: _Linearisation, mu: float) -> torch.Tensor:
+    """d = -(D_0 + mu S + U^T U)^-1 g by Woodbury (S: :meth:`_Prior.scales`).
+
+    The trust region of :func:`_step`: the step is scaled down so that no robot
+    coordinate, and (in the base-xy mode) no point of the human's base path
+    by the linear model, moves further than ``max_robot_step`` (m or rad).
+    The hinge of the human-robot term makes the model trustworthy only near
+    the current trajectories; an unbounded first step out of a collision
+    throws an agent into a far detour that later steps cannot undo.
+    """
+    inv = prior.inverse(tuple(mu * s for s in prior.scales()))
+    y = prior.apply_inverse(inv, lin.grad)
+    u = lin.rows
+    if u.shape[0] == 0:
+        d = -y
+    else:
+        w = prior.apply_inverse(inv, u)                       # rows: (D_0 + mu)^-1 u_i
+        s = torch.eye(u.shape[0], dtype=u.dtype) + u @ w.T
+        d = -(y - w.T @ torch.linalg.solve(s, u @ y))
+    return d
+
+
+def _linearise(problem: 'MotionProblem', layout: _Layout, z, x) -> _Linearisation:
+    """One batched forward and backward pass: cost, exact gradient, residual rows.
+
+    Row 0 of the batch carries the whole cost (its backward pass gives the
+    exact gradient). The other rows give the human-side Jacobian: one row per
+    goal coordinate (backward pass) with all channels, one row per parameter
+    (finite differences) with the base's x, y.
+    """
+    w = problem.config.weights
+    dtype = problem.dtype
+    human = problem.human
+    variables: Dict[str, torch.Tensor] = {}
+    states0 = None
+    n_goal = n_fd = 0
+    d_batch = states_b = None
+    if layout.nz:
+        delta = layout.delta(z.detach().to(dtype))
+        has_goal = problem._human_goal is not None and w.goal > 0
+        if layout.finite_differences:
+            n_fd = layout.nz
+            eye = torch.eye(n_fd, dtype=dtype).reshape(n_fd, layout.knots, len(layout.channels))
+            extra = delta.unsqueeze(0) + layout.delta(FD_STEP * eye)
+        else:
+            n_goal = problem._human_goal.numel() if has_goal else 0
+            extra = delta.unsqueeze(0).repeat(n_goal, 1, 1)
+        d_batch = torch.cat((delta.unsqueeze(0), extra)).requires_grad_(True)
+        states_b = human.batch_rollout(d_batch).to(dtype)
+        states0 = states_b[0]
+        variables['delta'] = d_batch[0]
+    x_leaf = None
+    if layout.nx:
+        x_leaf = x.detach().to(dtype).clone().requires_grad_(True)
+        variables['x'] = x_leaf
+    ev = problem.evaluate(variables, human_states=states0)
+    seed = ev.total
+    if n_goal:
+        last = human.key_points_fn(states_b[1:, -1]).to(dtype)     # (n_goal, 9, 3)
+        idx = torch.arange(n_goal)
+        seed = seed + last[idx, human.goal_index, idx].sum()
+    seed.backward()
+    cost = float(ev.total.detach())
+
+    grads, rows = [], []
+    if layout.nz:
+        grads.append(layout.z_rows(d_batch.grad[:1])[0].reshape(-1).to(torch.float64))
+    if layout.nx:
+        grads.append(x_leaf.grad.reshape(-1).to(torch.float64))
+    grad = torch.cat(grads)
+
+    fd_states = None
+    if n_fd:
+        with torch.no_grad():
+            fd_states = ((states_b[1:] - states_b[:1]) / FD_STEP).to(torch.float64)  # (n_fd, T, 66)
+    if layout.nz and problem._human_goal is not None and w.goal > 0:
+        scale = math.sqrt(2 * w.goal)
+        dims = problem._human_goal.numel()
+        goal_rows = torch.zeros(dims, layout.n, dtype=torch.float64)
+        if n_goal:
+            j = layout.z_rows(d_batch.grad[1:].to(torch.float64)) * scale
+            goal_rows[:, :layout.nz] = j.reshape(n_goal, -1)
+        else:
+            with torch.no_grad():
+                last = human.key_points_fn(states_b[:, -1]).to(torch.float64)[:, human.goal_index]
+            goal_rows[:, :layout.nz] = scale * ((last[1:, :dims] - last[:1, :dims]) / FD_STEP).T
+        rows.append(goal_rows)
+    if problem.robot is not None:
+        rows.extend(_robot_rows(problem, layout, ev, fd_states))
+    u = torch.cat(rows) if rows else torch.zeros(0, layout.n, dtype=torch.float64)
+    base_jacobian = None if fd_states is None else fd_states[..., :2]
+    return _Linearisation(cost, grad, u, _detached(ev), base_jacobian)
+
+
+def _robot_rows(problem: 'MotionProblem', layout: _Layout, ev: Evaluation,
+                fd_states: Optional[torch.Tensor]):
+    """Rows of the robot goal and of the margin human-robot residuals."""
+    w, cfg = problem.config.weights, problem.config
+    task = problem.robot
+    out = []
+    x = ev.aux['x'].detach().to(torch.float64)
+    robot_points = ev.aux['robot_points'].detach().to(torch.float64)       # (T, 3)
+    jac = None
+    if layout.nx:
+        _, jac = task.robot.positions_and_jacobians(x.numpy())
+        jac = torch.from_numpy(jac[:, task.frame_index])                  # (T, 3, nq)
+    T = layout.horizon
+    if layout.nx and problem._robot_goal is not None and w.robot_goal > 0:
+        dims = problem._robot_goal.numel()
+        r = torch.zeros(dims, layout.n, dtype=torch.float64)
+        block = r[:, layout.nz:].view(dims, T, layout.nq)
+        block[:, -1] = math.sqrt(2 * w.robot_goal) * jac[-1, :dims]
+        out.append(r)
+    if layout.nx and w.robot_speed > 0 and problem._step_limit is not None:
+        # r = s (|x_t - x_{t-1}| - limit) where positive: rows on x_t and x_{t-1}.
+        prev = torch.cat((problem._robot_start.to(torch.float64)[None], x[:-1]), 0)
+        steps = x - prev
+        limit = problem._step_limit.to(torch.float64)[None]
+        active = torch.nonzero(steps.abs() > limit)
+        if len(active):
+            m = len(active)
+            s = math.sqrt(2 * w.robot_speed)
+            sign = torch.sign(steps[active[:, 0], active[:, 1]])
+            r = torch.zeros(m, layout.n, dtype=torch.float64)
+            block = r[:, layout.nz:].view(m, T, layout.nq)
+            block[torch.arange(m), active[:, 0], active[:, 1]] = s * sign
+            later = active[:, 0] > 0
+            idx = torch.nonzero(later)[:, 0]
+            block[idx, active[idx, 0] - 1, active[idx, 1]] = -s * sign[idx]
+            out.append(r)
+    hr = cfg.human_robot
+    if 'joint_points' in ev.aux and w.human_robot > 0 and hr.form == 'margin':
+        points = ev.aux['joint_points'].detach().to(torch.float64)         # (T, P, 3)
+        dims = 2 if hr.planar else 3
+        diff = points[..., :dims] - robot_points[:, None, :dims]          # (T, P, dims)
+        dist = diff.norm(dim=-1)
+        margin = problem.human_robot_margin()
+        active = torch.nonzero((dist < margin) & (dist > 1e-9))
+        if len(active):
+            s = math.sqrt(2 * w.human_robot)
+            t_idx, p_idx = active[:, 0], active[:, 1]
+            normal = diff[t_idx, p_idx] / dist[t_idx, p_idx, None]         # (m, dims)
+            m = len(active)
+            r = torch.zeros(m, layout.n, dtype=torch.float64)
+            if layout.nx:
+                # r = s (margin - |p_h - p_r|): dr/dp_r = s n
+                block = r[:, layout.nz:].view(m, T, layout.nq)
+                block[torch.arange(m), t_idx] = s * torch.einsum('md,mdq->mq', normal,
+                                                                 jac[t_idx, :dims])
+            if layout.nz and fd_states is not None and problem.config.human_robot.human_points == 'rigid':
+                # dr/dp_h = -s n; the rigid body moves with the base: its Jacobian
+                # from the finite differences (n_fd, T, 66) of the base translation.
+                base = fd_states[:, t_idx, :dims]                            # (n_fd, m, dims)
+                r[:, :layout.nz] = (-s * torch.einsum('md,fmd->mf', normal, base))
+            elif layout.nz:
+                # dr/dp_h = -s n; the key point's base part moves with delta_k for k <= t
+                # (the direct path; the network's reaction is left out of H).
+                rows_delta = torch.zeros(m, T, 66, dtype=torch.float64)
+                steps = torch.arange(T)[None, :] <= t_idx[:, None]          # (m, T)
+                rows_delta[..., :dims] = (-s * normal)[:, None, :] * steps[..., None]
+                r[:, :layout.nz] = layout.z_rows(rows_delta).reshape(m, -1)
+            out.append(r)
+    return out
+
+
+def _detached(ev: Evaluation) -> Evaluation:
+    return Evaluation(ev.total.detach(), {k: v.detach() for k, v in ev.terms.items()},
+                      {k: v.detach() if torch.is_tensor(v) else v for k, v in ev.aux.items()})
+
+
+def _terms(ev: Evaluation) -> Dict[str, float]:
+    return {k: float(v) for k, v in ev.terms.items()}
+
+
+BASE_XY_KNOTS = 6   # knots of the base-xy delta when delta_knots is 0
+
+
+def _channels(config: SolverConfig) -> Tuple[int, ...]:
+    return BASE_XY if config.delta_channels == 'base_xy' else tuple(range(66))
+
+
+def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
+                       fallback: Mapping[str, torch.Tensor],
+                       config: SolverConfig = SolverConfig()) -> SolveResult:
+    """Minimise ``problem`` from ``init``; see the module docstring."""
+    if problem.optimize_human and problem.optimize_robot:
+        return _solve_blocks(problem, init, fallback, config)
+    start = time.perf_counter()
+    dtype = problem.dtype
+    channels = _channels(config)
+    knots = config.delta_knots
+    if len(channels) < 66 and knots == 0:
+        knots = BASE_XY_KNOTS
+    basis = knot_basis(problem.horizon, knots) if problem.optimize_human else None
+    layout = _Layout(problem, basis, channels)
+    prior = _Prior(layout, problem)
+    z = layout.z_from_delta(init['delta'].to(dtype)) if layout.nz else None
+    x = init['x'].to(dtype) if layout.nx else None
+    max_evals = config.max_evaluations or int(math.ceil(2.5 * config.max_iterations)) + 1
+    mu = config.damping
+    evaluations = iterations = 0
+    status, reason = None, ''
+    cost_initial = math.nan
+    best_v = best_ev = None
+    best_cost = math.inf
+    t_lin = t_eval = 0.0   # measured durations of a linearisation and of an evaluation
+
+    def over_budget(extra: float) -> bool:
+        return (config.wall_time is not None
+                and time.perf_counter() - start + extra > config.wall_time)
+
+    v = layout.flat(z, x)
+    try:
+        while True:
+            if iterations >= config.max_iterations:
+                status, reason = 'max_iterations', f'iteration budget of {config.max_iterations} reached'
+                break
+            if evaluations >= max_evals:
+                status, reason = 'max_evaluations', f'evaluation budget of {max_evals} reached'
+                break
+            if best_v is not None and over_budget(t_lin + t_eval):
+                status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
+                break
+            t0 = time.perf_counter()
+            zz, xx = layout.split(v)
+            lin = _linearise(problem, layout, zz, xx)
+            t_lin = time.perf_counter() - t0
+            evaluations += 1
+            if not math.isfinite(lin.cost) or not torch.isfinite(lin.grad).all() \
+                    or not torch.isfinite(lin.rows).all():
+                raise _Fallback(f'non-finite cost or gradient at evaluation {evaluations}')
+            if best_v is None:
+                cost_initial = lin.cost
+                best_v, best_ev, best_cost = v, lin.evaluation, lin.cost
+            accepted = False
+            for attempt in range(MAX_RETRIES):
+                # A solve always gets its first trial step, whatever the clock says.
+                first = iterations == 0 and attempt == 0
+                if evaluations >= max_evals or (over_budget(t_eval) and not first):
+                    break
+                d = _step(prior, lin, mu, config.max_robot_step)
+                trial = v + d
+                t0 = time.perf_counter()
+                with torch.no_grad():
+                    zz, xx = layout.split(trial)
+                    ev = _detached(problem.evaluate(layout.variables(zz, xx, dtype)))
+                t_eval = time.perf_counter() - t0
+                evaluations += 1
+                value = float(ev.total)
+                if math.isfinite(value) and value < lin.cost:
+                    accepted = True
+                    v, best_v, best_ev, best_cost = trial, trial, ev, value
+                    mu = max(mu / 3, MU_MIN)
+                    break
+                mu = min(mu * MU_GROWTH, MU_MAX)
+            iterations += 1
+            if not accepted:
+                if evaluations >= max_evals:
+                    status, reason = 'max_evaluations', f'evaluation budget of {max_evals} reached'
+                elif over_budget(t_eval):
+                    status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
+                else:
+                    status, reason = 'stalled', 'no damped step lowers the cost'
+                break
+            if lin.cost - best_cost <= config.tolerance_cost * max(lin.cost, 1e-12):
+                status, reason = 'converged', 'relative cost decrease below tolerance'
+                break
+    except _Fallback as err:
+        status, reason = 'fallback', str(err)
+
+    if status == 'fallback' or best_v is None:
+        values = {k: t.detach().clone() for k, t in fallback.items()}
+        with torch.no_grad():
+            try:
+                ev = _detached(problem.evaluate(values))
+                cost_final = float(ev.total)
+            except (RuntimeError, ValueError):
+                ev, cost_final = Evaluation(torch.tensor(math.nan)), math.nan
+        return SolveResult('fallback', iterations, evaluations, time.perf_counter() - start,
+                           cost_initial, cost_final, True, reason or 'no evaluation', values,
+                           _terms(ev), ev.aux)
+    zz, xx = layout.split(best_v)
+    values = {k: t.detach().clone() for k, t in layout.variables(zz, xx, dtype).items()}
+    return SolveResult(status, iterations, evaluations, time.perf_counter() - start, cost_initial,
+                       best_cost, False, reason, values, _terms(best_ev), best_ev.aux)
+
+
+class _Fallback(Exception):
+    pass
+
+
+def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
+                  fallback: Mapping[str, torch.Tensor], config: SolverConfig) -> SolveResult:
+    """Joint human-robot problems by block-coordinate descent on the same cost.
+
+    Each round first solves the robot's trajectory with the human held at the
+    current prediction (c_R + c_j: no network pass, Pinocchio Jacobians, cheap
+    and well conditioned), then one human block with the robot held (c_H + c_j,
+    the rollouts). Every block lowers the total cost, so the rounds converge
+    to a stationary point of c_H + c_R + c_j. Robot first is the "the robot
+    yields" rule: the robot clears the person's predicted path, and the human
+    block then finds little of c_j left to act on, so the prediction stays the
+    network's unless the robot cannot get out of the way.
+    """
+    start = time.perf_counter()
+    delta = init['delta'].detach().to(problem.dtype)
+    x = init['x'].detach().to(problem.dtype)
+    evaluations = iterations = 0
+    cost_initial = math.nan
+    result = None
+    status, reason = 'converged', 'joint rounds converged'
+    human_block = None
+    for round_ in range(config.joint_rounds):
+        remaining = None if config.wall_time is None else \
+            config.wall_time - (time.perf_counter() - start)
+        if remaining is not None and remaining <= 0 and result is not None:
+            status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
+            break
+        with torch.no_grad():
+            states = problem.human.rollout(delta).detach() if result is None or human_block is None \
+                else result.aux['states']
+        evaluations += 1
+        if math.isnan(cost_initial):
+            with torch.no_grad():
+                cost_initial = float(problem.evaluate({'delta': delta, 'x': x},
+                                                      human_states=states).total)
+        robot_problem = problem.block(human_states=states)
+        sub = dataclasses.replace(config, wall_time=None if remaining is None else remaining * 0.3)
+        robot = solve_gauss_newton(robot_problem, {'x': x}, {'x': fallback['x']}, sub)
+        iterations += robot.iterations
+        if robot.fell_back:
+            return _fallback_result(problem, fallback, iterations, evaluations, start, cost_initial,
+                                    f'robot block: {robot.reason}')
+        x = robot.variables['x']
+        with torch.no_grad():
+            full = problem.evaluate({'delta': delta, 'x': x}, human_states=states)
+        previous = result
+        result = _combined(full, delta, x)
+        if previous is not None and previous.cost_final - result.cost_final <= \
+                config.tolerance_cost * max(previous.cost_final, 1e-12):
+            break
+        remaining = None if config.wall_time is None else \
+            config.wall_time - (time.perf_counter() - start)
+        if remaining is not None and remaining <= 0:
+            status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
+            break
+        human_block = problem.block(robot_x=x)
+        sub = dataclasses.replace(config, wall_time=remaining)
+        human = solve_gauss_newton(human_block, {'delta': delta}, {'delta': delta}, sub)
+        iterations += human.iterations
+        evaluations += human.evaluations
+        if not human.fell_back:
+            delta = human.variables['delta']
+            with torch.no_grad():
+                result = _combined(problem.evaluate({'delta': delta, 'x': x},
+                                                    human_states=human.aux['states']), delta, x)
+    if result is None:
+        return _fallback_result(problem, fallback, iterations, evaluations, start, cost_initial,
+                                'no round completed')
+    if not math.isfinite(result.cost_final):
+        return _fallback_result(problem, fallback, iterations, evaluations, start, cost_initial,
+                                'non-finite final cost')
+    result.status, result.reason = status, reason
+    result.iterations, result.evaluations = iterations, evaluations
+    result.wall_time = time.perf_counter() - start
+    result.cost_initial = cost_initial
+    return result
+
+
+def _combined(ev: Evaluation, delta: torch.Tensor, x: torch.Tensor) -> SolveResult:
+    ev = _detached(ev)
+    return SolveResult('converged', 0, 0, 0.0, math.nan, float(ev.total), False, '',
+                       {'delta': delta.detach().clone(), 'x': x.detach().clone()},
+                       _terms(ev), ev.aux)
+
+
+def _fallback_result(problem, fallback, iterations, evaluations, start, cost_initial, reason):
+    values = {k: t.detach().clone() for k, t in fallback.items()}
+    with torch.no_grad():
+        try:
+            ev = _detached(problem.evaluate(values))
+            cost_final = float(ev.total)
+        except (RuntimeError, ValueError):
+            ev, cost_final = Evaluation(torch.tensor(math.nan)), math.nan
+    return SolveResult('fallback', iterations, evaluations, time.perf_counter() - start,
+                       cost_initial, cost_final, True, reason, values, _terms(ev), ev.aux)

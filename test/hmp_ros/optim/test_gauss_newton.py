@@ -1,0 +1,147 @@
+"""The Gauss-Newton / Levenberg-Marquardt solver against the L-BFGS reference,
+on real problems: GRU rollouts, the shipped network, the human kinematics,
+the mobile base through Pinocchio."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros.model.predictor import MotionPredictor
+from hmp_ros.optim import HumanTask, MotionProblem, OptimizationConfig
+from hmp_ros.optim.experiments import crossing_robot_task, optimize_goal_obstacle, plan_crossing
+from hmp_ros.optim.gauss_newton import knot_basis
+from hmp_ros.optim.rollouts import ConstantVelocityRollout
+from hmp_ros.resources import config_path
+from hmp_ros.robot.model import RobotModel
+from hmp_ros.scene import Scene, Sphere
+from hmp_ros.skeleton import KEY_POINT_INDEX
+
+torch.set_num_threads(1)
+WRIST = KEY_POINT_INDEX['rWrist']
+PELVIS = KEY_POINT_INDEX['pelvis']
+GN = OptimizationConfig().with_solver(method='gauss_newton', max_iterations=20)
+LBFGS = OptimizationConfig().with_solver(method='lbfgs')
+
+
+def wrist_goal(roll, key_points, horizon, offset=(0.1, -0.2, 0.35)):
+    with torch.no_grad():
+        p = key_points(roll(torch.zeros(horizon, 66, dtype=torch.float64)))
+    return (p[-1, WRIST] + torch.tensor(offset, dtype=torch.float64)).numpy()
+
+
+def solve(roll, key_points, horizon, goal, config, batched=False, dtype=torch.float64):
+    task = HumanTask(roll, key_points, horizon, goal=goal, goal_index=WRIST, batched=batched)
+    return MotionProblem(config, task, dtype=dtype).solve()
+
+
+def test_reaches_the_reference_optimum_in_far_fewer_rollouts(standing_gru, key_points):
+    roll, _ = standing_gru
+    goal = wrist_goal(roll, key_points, 20)
+    reference = solve(roll, key_points, 20, goal, LBFGS)
+    result = solve(roll, key_points, 20, goal, GN)
+    assert not result.fell_back and result.status == 'converged'
+    assert result.cost_final <= 1.02 * reference.cost_final
+    assert result.evaluations * 2 <= reference.evaluations
+    wrist = key_points(result.aux['states'])[-1, WRIST]
+    assert float((wrist - torch.tensor(goal)).norm()) < 0.005
+    # the returned states are the rollout of the returned delta
+    with torch.no_grad():
+        again = roll(result.variables['delta'])
+    torch.testing.assert_close(result.aux['states'], again)
+
+
+@pytest.fixture(scope='module')
+def shipped():
+    return MotionPredictor.from_checkpoint(config_path('optimization.yaml').parents[1]
+                                           / 'models' / 'hmp_default.safetensors')
+
+
+def test_batched_rollout_gives_the_same_solve(shipped, make_history, key_points):
+    history = make_history(30, speed=0.03)
+    roll = shipped.prepare(history)
+    kp = lambda s: key_points(s.double()).float()  # noqa: E731
+    with torch.no_grad():
+        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.0, -0.15, 0.25])).numpy()
+    cfg = GN.with_solver(max_iterations=3)
+    batched = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
+    rows = solve(roll, kp, 30, goal, cfg, batched=False, dtype=torch.float32)
+    assert batched.iterations == rows.iterations == 3
+    assert batched.cost_final == pytest.approx(rows.cost_final, rel=1e-3)
+    assert batched.cost_final < 0.05 * batched.cost_initial
+
+
+def test_knots_give_a_piecewise_linear_delta_that_still_reaches_the_goal(standing_gru, key_points):
+    roll, _ = standing_gru
+    goal = wrist_goal(roll, key_points, 21)
+    result = solve(roll, key_points, 21, goal, GN.with_solver(delta_knots=5))
+    delta = result.variables['delta']
+    second = delta[2:] - 2 * delta[1:-1] + delta[:-2]
+    kinks = {5, 10, 15}  # knots at steps 0, 5, 10, 15, 20; the second difference at t is row t - 1
+    for t in range(1, 20):
+        if t not in kinks:
+            assert float(second[t - 1].abs().max()) < 1e-9
+    assert float(second.abs().max()) > 1e-6
+    wrist = key_points(result.aux['states'])[-1, WRIST]
+    assert float((wrist - torch.tensor(goal)).norm()) < 0.01
+
+
+def test_knot_basis_interpolates():
+    b = knot_basis(9, 3)
+    assert b.shape == (9, 3)
+    torch.testing.assert_close(b.sum(1), torch.ones(9, dtype=torch.float64))
+    torch.testing.assert_close(b[4], torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64))
+    assert knot_basis(9, 0) is None and knot_basis(9, 9) is None
+    with pytest.raises(ValueError):
+        knot_basis(9, 1)
+
+
+def test_time_budget_returns_an_evaluated_point(standing_gru, key_points):
+    roll, _ = standing_gru
+    goal = wrist_goal(roll, key_points, 20)
+    result = solve(roll, key_points, 20, goal, GN.with_solver(wall_time=1e-6))
+    assert result.status == 'time_budget' and not result.fell_back
+    # at least one step was taken (a solve always gets one linearisation and one trial)
+    assert result.iterations >= 1 and result.cost_final < result.cost_initial
+    task = HumanTask(roll, key_points, 20, goal=goal, goal_index=WRIST)
+    again = MotionProblem(GN, task, dtype=torch.float64).evaluate(result.variables)
+    assert float(again.total) == pytest.approx(result.cost_final)
+
+
+def test_non_finite_cost_falls_back(key_points):
+    s0 = np.zeros(66)
+    s0[2] = 0.8
+    roll = ConstantVelocityRollout(s0, dtype=torch.float32)
+    scene = Scene([Sphere([0.0, 0.0, 0.8], 0.6, name='ball')])   # the person stands inside
+    cfg = GN.replace(alpha=400.0)                                   # exp overflows float32
+    states, result = optimize_goal_obstacle(roll, key_points, np.array([1.0, 0.0, 0.8]), PELVIS,
+                                            scene, 10, cfg, dtype=torch.float32)
+    assert result.fell_back and 'non-finite' in result.reason
+    assert torch.equal(result.variables['delta'], torch.zeros(10, 66))
+
+
+def test_crossing_robot_yields_more_than_the_human(key_points):
+    horizon = 120
+    s0 = np.zeros(66)
+    s0[2] = 0.79
+    s0[5] = np.pi / 2
+    v = np.zeros(66)
+    v[0] = 0.04
+    roll = ConstantVelocityRollout(s0, v)
+    with torch.no_grad():
+        base = key_points(roll(torch.zeros(horizon, 66))).double().numpy()
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    start_xy, goal_xy = crossing_robot_task(base[:, PELVIS], horizon, length=3.0)
+    heading = math.atan2(*(goal_xy - start_xy)[::-1])
+    runs = {}
+    for name, cfg in (('gn', OptimizationConfig.default()), ('lbfgs', OptimizationConfig.default()
+                                                              .with_solver(method='lbfgs'))):
+        runs[name] = plan_crossing(roll, key_points, base[-1, PELVIS, :2], robot,
+                                   np.array([*start_xy, heading]), goal_xy, horizon, cfg,
+                                   current_state=s0)
+    gn = runs['gn']
+    assert not gn['collision'] and not gn['result'].fell_back
+    assert gn['robot_path_increase'] > gn['human_path_increase']
+    assert gn['robot_goal_error'] < 0.05 and gn['human_goal_error'] < 0.05
+    assert gn['result'].cost_final <= 1.1 * runs['lbfgs']['result'].cost_final
