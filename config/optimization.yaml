@@ -16,8 +16,14 @@ weights:
   obstacle: 1.0            # lambda_3: sum_t exp(-alpha SDF(p_t)) |p_t - p_{t-1}| over the 9 key points
   robot_goal: 1000.0       # lambda_4: ||robot frame at T - goal||^2
   robot_obstacle: 1.0      # lambda_5: as lambda_3 for the robot frame, SDF minus its body radius
-  robot_smoothness: 1.0    # lambda_6: (x - x_now)^T K (x - x_now) per robot coordinate
+  robot_smoothness: 1000.0 # lambda_6: (x - x_now)^T K (x - x_now) per robot coordinate (accelerations)
   human_robot: 1.0e+5      # lambda_7: c_j (form below); 0 turns the joint objective off
+  # Not in the paper: with only K's accelerations a planned robot may loop or
+  # jump at any speed. c_v = sum_t |x_t - x_{t-1}|^2 (kinetic energy per step)
+  # makes a detour cost its length; c_s = sum max(0, |x_t - x_{t-1}| - v_max dt)^2
+  # holds every coordinate to its URDF velocity limit (a soft constraint).
+  robot_velocity: 1.0
+  robot_speed: 1.0e+5
 
 # Sharpness of the obstacle potential exp(-alpha SDF), 1/m: at 5 cm from a
 # surface the potential is exp(-1). Keep alpha * (deepest penetration) below
@@ -49,9 +55,19 @@ human_robot:
   alpha: 5.0      # 1/m, for the 'paper' form
   planar: true    # distances in x-y (a mobile base beside a walking human)
   buffer: 0.15    # m beyond safety_distance where the 'margin' form starts
+  # 'rigid': c_j sees the person's body of the network's own prediction,
+  # carried along by the base of the optimised one (a function of delta
+  # through the base translation only: the person steps aside as a whole).
+  # 'full': every key point of the optimised prediction.
+  human_points: rigid
 
 solver:
-  max_iterations: 100       # L-BFGS iterations
+  # 'gauss_newton' (Levenberg-Marquardt on the squared residuals, the default:
+  # converges in a few rollouts, see hmp_ros/optim/gauss_newton.py) or 'lbfgs'
+  # (the reference). Joint human-robot problems are solved by blocks: the
+  # robot's trajectory with the human held, then the human with the robot held.
+  method: gauss_newton
+  max_iterations: 100       # L-BFGS iterations / Gauss-Newton linearisations
   max_evaluations: null     # cost+gradient evaluations (each one rollout); null = 2.5 x iterations
   wall_time: null           # seconds per solve; null = unlimited (set it in the online node)
   history_size: 20          # L-BFGS memory
@@ -59,6 +75,12 @@ solver:
   lr: 1.0
   tolerance_grad: 1.0e-7
   tolerance_change: 1.0e-9
+  damping: 1.0e-3           # Gauss-Newton: initial Levenberg-Marquardt damping (relative)
+  tolerance_cost: 1.0e-4    # Gauss-Newton: stop when a step lowers the cost by less than this share
+  delta_knots: 0            # Gauss-Newton: 0 = delta per step; K >= 2 = K knots, interpolated
+  delta_channels: all       # Gauss-Newton: 'all' or 'base_xy' (the base's x, y only)
+  max_robot_step: 0.2       # Gauss-Newton: m (rad) a robot coordinate may move per step; null = no limit
+  joint_rounds: 3           # Gauss-Newton: robot/human block rounds of a joint solve
 
 # Steps the previous cycle's solution is shifted by to warm-start the next
 # (one prediction cycle per frame).

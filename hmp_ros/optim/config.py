@@ -30,10 +30,10 @@ class Weights:
     obstacle: float = 1.0           # lambda_3  c_o
     robot_goal: float = 1000.0      # lambda_4  c_Rg
     robot_obstacle: float = 1.0     # lambda_5  c_Ro
-    robot_smoothness: float = 1.0   # lambda_6  c_smooth
+    robot_smoothness: float = 1000.0  # lambda_6  c_smooth
     human_robot: float = 1.0e5      # lambda_7  c_j
-    robot_velocity: float = 0.0     # c_v = sum_t |x_t - x_{t-1}|^2 (not in the paper; see optimization.yaml)
-    robot_speed: float = 0.0        # c_s: squared hinge on steps beyond the URDF velocity limits
+    robot_velocity: float = 1.0     # c_v = sum_t |x_t - x_{t-1}|^2 (not in the paper; see optimization.yaml)
+    robot_speed: float = 1.0e5      # c_s: squared hinge on steps beyond the URDF velocity limits
 
 
 @dataclass(frozen=True)

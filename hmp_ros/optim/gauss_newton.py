@@ -59,6 +59,7 @@ MU_MIN = 1e-9
 MU_MAX = 1e9
 MAX_RETRIES = 10
 MU_GROWTH = 8.0
+MAX_DELTA_STEP = 0.05   # per iteration, m or rad per frame
 
 
 def knot_basis(horizon: int, knots: int, dtype=torch.float64) -> Optional[torch.Tensor]:
@@ -226,9 +227,15 @@ def _step(prior: _Prior, lin: _Linearisation, mu: float,
           max_robot_step: Optional[float] = None) -> torch.Tensor:
     """See :func:`_gauss_newton_step`; then the trust region (see below)."""
     d = _gauss_newton_step(prior, lin, mu)
+    lay = prior.layout
+    if lay.nz:
+        # delta is a velocity correction (m or rad per frame): a step beyond
+        # MAX_DELTA_STEP is far outside where the linearised network holds.
+        biggest = float(d[:lay.nz].abs().max())
+        if biggest > MAX_DELTA_STEP:
+            d = d * (MAX_DELTA_STEP / biggest)
     if max_robot_step is None:
         return d
-    lay = prior.layout
     largest = float(d[lay.nz:].abs().max()) if lay.nx else 0.0
     if lin.base_jacobian is not None and lay.nz:
         # The linear model's change of the human's base path, in metres.

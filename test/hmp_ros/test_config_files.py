@@ -29,4 +29,4 @@ def test_launch_files_parse_and_name_installed_executables():
         executables = [kw.value.value for n in ast.walk(tree) if isinstance(n, ast.Call)
                        for kw in n.keywords if kw.arg == 'executable']
         for exe in executables:
-            assert exe == 'robot_state_publisher' or f'{exe} = ' in setup, exe
+            assert exe in ('robot_state_publisher', 'rviz2') or f'{exe} = ' in setup, exe

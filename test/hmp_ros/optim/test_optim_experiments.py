@@ -19,7 +19,9 @@ from hmp_ros.skeleton import KEY_POINT_INDEX
 torch.set_num_threads(1)
 WRIST = KEY_POINT_INDEX['rWrist']
 PELVIS = KEY_POINT_INDEX['pelvis']
-CONFIG = OptimizationConfig()
+# The scenarios here move the robot faster than its URDF limits: the earlier
+# weights (no speed or velocity terms, lambda_6 = 1).
+CONFIG = OptimizationConfig().with_weights(robot_speed=0.0, robot_velocity=0.0, robot_smoothness=1.0)
 D = torch.float64
 
 
@@ -85,7 +87,7 @@ def crossing(key_points_module):
     robot_start = np.array([start_xy[0], start_xy[1], heading])
     human_goal = base[-1, PELVIS, :2]
     runs = {joint: plan_crossing(roll, key_points, human_goal, robot, robot_start, goal_xy, horizon,
-                                 CONFIG, joint=joint, current_state=s0)
+                                 OptimizationConfig(), joint=joint, current_state=s0)
             for joint in (False, True)}
     return runs, robot, robot_start, goal_xy, human_goal
 
@@ -113,8 +115,9 @@ def test_crossing_with_joint_objective_is_clear_and_reaches_the_goals(crossing):
     assert not joint['result'].fell_back
     assert not joint['collision'] and joint['min_distance'] >= CONFIG.safety_distance
     assert joint['human_goal_error'] < 0.2 and joint['robot_goal_error'] < 0.2
-    # a detour, but a small one
-    assert 0 <= joint['human_path_increase'] + joint['robot_path_increase'] < 1.0
+    # a detour, but a bounded one; the (speed-limited) robot takes most of it
+    assert 0 <= joint['human_path_increase'] + joint['robot_path_increase'] < 1.5
+    assert joint['robot_path_increase'] > joint['human_path_increase']
     assert joint['robot_trajectory'].shape == (120, 3) and joint['human_states'].shape == (120, 66)
     # the metrics are those of the returned trajectories
     again = crossing_metrics(joint['human_points'], joint['robot_points'], human_goal, robot_goal,
