@@ -24,15 +24,25 @@ it keeps a ring buffer of the latest observed URDF states with their stamps
    (``fell_back``), and the warm start is dropped.
 
 Input handling: a state whose stamp equals the newest one is dropped as a
-duplicate, an older one as out of order (both counted, see :meth:`stats`); a
-gap longer than ``max_gap`` seconds starts the history afresh (counted as a
-reset), since interpolating across it would invent motion. Malformed states
-(wrong size, non-finite values, a non-integer stamp) raise ``ValueError``.
+duplicate, a slightly older one as out of order (both counted, see
+:meth:`stats`); a gap longer than ``max_gap`` seconds, forwards or backwards
+(a recording played again, a tracker restarted with another clock), starts
+the history afresh (counted as a reset), since interpolating across it would
+invent motion. Malformed states (wrong size, non-finite values, a
+non-integer stamp) raise ``ValueError``.
+
+Threads: input (:meth:`add`, the setters) and :meth:`step` may run in
+different threads (a node's subscriptions and its compute timer); the
+buffers are guarded by a lock and a step works on a snapshot of the history.
+The network's rollout is encoded once per step
+(:meth:`~hmp_ros.model.predictor.MotionPredictor.prepare`) and the solver's
+Jacobian rows come from batched passes of it.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -93,6 +103,8 @@ class Prediction:
     warm_shift: int = 0            # frames the previous delta was shifted by (if warm_started)
     solver: Optional[Dict[str, Any]] = None   # SolveResult.summary() when a solve ran
     reason: str = ''               # why it is not optimised (or why the solve fell back)
+    network_states_urdf: Optional[np.ndarray] = None   # (T, 66): the network's own prediction
+    goal_error: Optional[float] = None   # m, goal key point at the last step to the goal
 
     @property
     def horizon(self) -> int:
@@ -229,6 +241,7 @@ class OnlinePredictor:
                              f'({1 / self.rate:.4f} s)')
         self.scene: Optional[Scene] = None
         self._tracks: Dict[str, _Track] = {}
+        self._lock = threading.RLock()
 
     @classmethod
     def from_checkpoint(cls, path: Union[str, Path], device: str = 'cpu', **kwargs
@@ -264,10 +277,11 @@ class OnlinePredictor:
         """A new subject (e.g. from a robot_description): warm starts are dropped."""
         if not isinstance(human, HumanModel):
             raise TypeError(f'human must be a HumanModel, got {type(human).__name__}')
-        self.human = human
-        for track in self._tracks.values():
-            track.warm.reset()
-            track.warm_stamp = None
+        with self._lock:
+            self.human = human
+            for track in self._tracks.values():
+                track.warm.reset()
+                track.warm_stamp = None
 
     def set_scene(self, scene: Optional[Scene]) -> None:
         if scene is not None and not isinstance(scene, Scene):
@@ -278,16 +292,22 @@ class OnlinePredictor:
                  person: str = DEFAULT_PERSON) -> None:
         """Goal (x, y, z in metres, world frame) of ``key_point`` at the last
         predicted step; ``None`` clears it."""
-        track = self._track(person)
-        if key_point is not None:
-            track.goal_index = _key_index(key_point)
-        if point is None:
-            track.goal = None
-            return
-        goal = np.asarray(point, dtype=np.float64).reshape(-1)
-        if goal.size != 3 or not np.all(np.isfinite(goal)):
-            raise ValueError(f'goal must be 3 finite numbers (x, y, z), got {point!r}')
-        track.goal = goal
+        index = None if key_point is None else _key_index(key_point)
+        goal = None
+        if point is not None:
+            goal = np.asarray(point, dtype=np.float64).reshape(-1)
+            if goal.size != 3 or not np.all(np.isfinite(goal)):
+                raise ValueError(f'goal must be 3 finite numbers (x, y, z), got {point!r}')
+        with self._lock:
+            track = self._track(person)
+            if index is not None:
+                track.goal_index = index
+            track.goal = goal
+
+    def goal_key_index(self, person: str = DEFAULT_PERSON) -> int:
+        """Index (in KEY_POINTS) of the key point the goal of ``person`` is for."""
+        track = self._tracks.get(person)
+        return self.goal_index if track is None else track.goal_index
 
     def goal(self, person: str = DEFAULT_PERSON) -> Optional[np.ndarray]:
         track = self._tracks.get(person)
@@ -295,10 +315,11 @@ class OnlinePredictor:
 
     def reset(self, person: Optional[str] = None) -> None:
         """Forget the history of ``person`` (all people if None)."""
-        if person is None:
-            self._tracks.clear()
-        else:
-            self._tracks.pop(person, None)
+        with self._lock:
+            if person is None:
+                self._tracks.clear()
+            else:
+                self._tracks.pop(person, None)
 
     def _track(self, person: str) -> _Track:
         if not isinstance(person, str) or not person:
@@ -322,6 +343,10 @@ class OnlinePredictor:
         if not np.all(np.isfinite(state)):
             raise ValueError('state contains non-finite values')
         stamp = int(stamp_ns)
+        with self._lock:
+            return self._add(stamp, state, person)
+
+    def _add(self, stamp: int, state: np.ndarray, person: str) -> bool:
         track = self._track(person)
         track.received += 1
         if track.stamps:
@@ -329,10 +354,10 @@ class OnlinePredictor:
             if stamp == newest:
                 track.duplicates += 1
                 return False
-            if stamp < newest:
+            if newest - self.max_gap_ns <= stamp < newest:
                 track.out_of_order += 1
                 return False
-            if stamp - newest > self.max_gap_ns:
+            if abs(stamp - newest) > self.max_gap_ns:
                 track.clear()
                 track.resets += 1
         track.stamps.append(stamp)
@@ -368,15 +393,16 @@ class OnlinePredictor:
 
     def history(self, person: str = DEFAULT_PERSON) -> Tuple[np.ndarray, np.ndarray]:
         """(grid stamps (H,), URDF states (H, 66)) at the model rate, ending at the newest stamp."""
-        if not self.ready(person):
-            raise NotReadyError(self._not_ready_message(person))
-        track = self._tracks[person]
-        newest = track.stamps[-1]
+        with self._lock:
+            if not self.ready(person):
+                raise NotReadyError(self._not_ready_message(person))
+            track = self._tracks[person]
+            newest = track.stamps[-1]
+            stamps = np.fromiter(track.stamps, np.int64, len(track.stamps))
+            buffered = np.stack(track.states)
         offsets = np.round(np.arange(self.observed - 1, -1, -1) * self.frame_ns).astype(np.int64)
         grid = newest - offsets
-        states = resample_states(np.fromiter(track.stamps, np.int64, len(track.stamps)),
-                                 np.stack(track.states), grid)
-        return grid, states
+        return grid, resample_states(stamps, buffered, grid)
 
     def _not_ready_message(self, person: str) -> str:
         track = self._tracks.get(person)
@@ -411,28 +437,32 @@ class OnlinePredictor:
         ``now_ns`` (default: the newest stamp) only sets ``Prediction.age``.
         Raises :class:`NotReadyError` while :meth:`ready` is False.
         """
-        _, history_urdf = self.history(person)
-        track = self._tracks[person]
-        newest = int(track.stamps[-1])
+        grid, history_urdf = self.history(person)
+        newest = int(grid[-1])
+        with self._lock:
+            track = self._tracks[person]
+            goal, goal_index, scene = track.goal, track.goal_index, self.scene
         horizon = self.horizon
         history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
 
         start = time.perf_counter()
-        future = self.predictor.predict(history, horizon).detach().cpu().to(torch.float64)
+        rollout = self.predictor.prepare(history)
+        network = rollout.predict(horizon).detach().cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
+        future = network
 
         optimised = fell_back = warm_started = False
         warm_shift = 0
         solve_time, summary = 0.0, None
         reason = ''
-        scene = self.scene
         if not self.optimise:
             reason = 'optimisation off'
-        elif track.goal is None and scene is None:
+        elif goal is None and scene is None:
             reason = 'no goal and no obstacles'
         else:
             start = time.perf_counter()
-            states, result, warm_started = self._solve(track, history, newest, horizon, scene)
+            states, result, warm_started = self._solve(track, rollout, history, network, newest,
+                                                       horizon, scene, goal, goal_index)
             warm_shift = track.warm.shift if warm_started else 0
             solve_time = time.perf_counter() - start
             summary = result.summary()
@@ -442,18 +472,19 @@ class OnlinePredictor:
                 optimised, future = True, states
         with torch.no_grad():
             key_points = self.human.torch_key_points(future, 'expmap').numpy()
+        goal_error = None
+        if goal is not None:
+            goal_error = float(np.linalg.norm(key_points[-1, goal_index, :goal.size] - goal))
         stamps = newest + np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
         age = 0.0 if now_ns is None else (int(now_ns) - newest) / NS_PER_S
         return Prediction(person, stamps, state_layout.expmap_to_urdf(future.numpy()), key_points,
                           optimised, fell_back, solve_time, predict_time, newest, self.rate, age,
-                          warm_started, warm_shift, summary, reason)
+                          warm_started, warm_shift, summary, reason,
+                          state_layout.expmap_to_urdf(network.numpy()), goal_error)
 
-    def _solve(self, track: _Track, history: np.ndarray, newest: int, horizon: int,
-               scene: Optional[Scene]):
+    def _solve(self, track: _Track, rollout, history: np.ndarray, network: torch.Tensor,
+               newest: int, horizon: int, scene: Optional[Scene], goal, goal_index: int):
         predictor, human = self.predictor, self.human
-
-        def rollout(delta: torch.Tensor) -> torch.Tensor:
-            return predictor.predict(history, horizon, delta).cpu()
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
             return human.torch_key_points(states, 'expmap')
@@ -462,8 +493,8 @@ class OnlinePredictor:
         with torch.no_grad():
             start_points = human.torch_key_points(
                 torch.as_tensor(history[-1:], dtype=dtype), 'expmap')[0]
-        task = HumanTask(rollout, key_points_fn, horizon, goal=track.goal,
-                         goal_index=track.goal_index, start_points=start_points)
+        task = HumanTask(rollout, key_points_fn, horizon, goal=goal, goal_index=goal_index,
+                         start_points=start_points, batched=True, reference_states=network)
         problem = MotionProblem(self.config, task, scene=scene, dtype=dtype)
         init = None
         if track.warm.available and track.warm_stamp is not None:
