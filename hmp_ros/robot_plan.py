@@ -212,6 +212,7 @@ class JointPlanner:
                          goal=human_goal if online.optimise else None,
                          goal_index=online.goal_key_index(self.person),
                          start_points=start_points, batched=True, reference_states=network)
+        task.rollout_seconds = predict_time
         robot_task = RobotTask(self.robot, state.q, goal=goal, frame=self.frame,
                                step_time=1.0 / online.rate)
         config = self.config if budget is None else self.config.with_solver(wall_time=budget)

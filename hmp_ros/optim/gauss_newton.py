@@ -60,6 +60,7 @@ MU_MAX = 1e9
 MAX_RETRIES = 10
 MU_GROWTH = 8.0
 MAX_DELTA_STEP = 0.05   # per iteration, m or rad per frame
+HUMAN_BLOCK_PASSES = 3.5
 
 
 def knot_basis(horizon: int, knots: int, dtype=torch.float64) -> Optional[torch.Tensor]:
@@ -565,9 +566,13 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
             status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
             break
         with torch.no_grad():
-            states = problem.human.rollout(delta).detach() if result is None or human_block is None \
-                else result.aux['states']
-        evaluations += 1
+            if result is not None and human_block is not None:
+                states = result.aux['states']
+            elif problem.human.reference_states is not None and not bool(delta.any()):
+                states = problem.human.reference_states.to(problem.dtype)   # rollout(0), known
+            else:
+                states = problem.human.rollout(delta).detach()
+                evaluations += 1
         if math.isnan(cost_initial):
             with torch.no_grad():
                 cost_initial = float(problem.evaluate({'delta': delta, 'x': x},
@@ -592,6 +597,15 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
         if remaining is not None and remaining <= 0:
             status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
             break
+        if not _human_block_needed(problem, full, delta):
+            break
+        # A human block costs a linearisation (forward and backward pass) and a
+        # trial rollout: about HUMAN_BLOCK_PASSES rollouts.
+        rollout_s = getattr(problem.human, 'rollout_seconds', None)
+        if remaining is not None and rollout_s is not None \
+                and remaining < HUMAN_BLOCK_PASSES * rollout_s:
+            status, reason = 'time_budget', 'no time left for a human block'
+            break
         human_block = problem.block(robot_x=x)
         sub = dataclasses.replace(config, wall_time=remaining)
         human = solve_gauss_newton(human_block, {'delta': delta}, {'delta': delta}, sub)
@@ -613,6 +627,19 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
     result.wall_time = time.perf_counter() - start
     result.cost_initial = cost_initial
     return result
+
+
+def _human_block_needed(problem: 'MotionProblem', ev: Evaluation, delta: torch.Tensor) -> bool:
+    """Whether a human block can lower the cost: it acts through c_j (if the robot
+    did not clear the person), the person's goal or obstacles, or a delta to relax."""
+    w = problem.config.weights
+    if float(ev.terms.get('human_robot', torch.zeros(()))) > 0:
+        return True
+    if problem._human_goal is not None and w.goal > 0:
+        return True
+    if problem.scene is not None and w.obstacle > 0:
+        return True
+    return bool(delta.any())
 
 
 def _combined(ev: Evaluation, delta: torch.Tensor, x: torch.Tensor) -> SolveResult:

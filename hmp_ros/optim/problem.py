@@ -71,6 +71,9 @@ class HumanTask:
         self.batched = bool(batched)
         self.reference_states = None if reference_states is None else \
             torch.as_tensor(reference_states).detach()
+        # Seconds one rollout takes, if the caller measured it: budgeted solves
+        # skip a block they cannot finish.
+        self.rollout_seconds: Optional[float] = None
 
     def batch_rollout(self, delta: torch.Tensor) -> torch.Tensor:
         """(B, T, 66) delta -> (B, T, 66) states: one batched call, or row by row."""
