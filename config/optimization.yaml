@@ -23,7 +23,7 @@ weights:
   # makes a detour cost its length; c_s = sum max(0, |x_t - x_{t-1}| - v_max dt)^2
   # holds every coordinate to its URDF velocity limit (a soft constraint).
   robot_velocity: 1.0
-  robot_speed: 1.0e+5
+  robot_speed: 1.0e+7
 
 # Sharpness of the obstacle potential exp(-alpha SDF), 1/m: at 5 cm from a
 # surface the potential is exp(-1). Keep alpha * (deepest penetration) below

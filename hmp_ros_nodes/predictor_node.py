@@ -1,15 +1,37 @@
-"""``hmp_predictor``: online human motion prediction on ROS 2 topics.
+"""``hmp_predictor``: online human motion prediction and robot planning on ROS 2 topics.
 
     ros2 run hmp_ros predictor_node --ros-args -p horizon:=30 -p optimise:=true
 
-Subscribes ``/human/joint_states`` (the observed 66-D state), the subject's
+Subscribes ``/human/joint_states`` (the observed 66-D state; sensor-data QoS,
+so reliable and best-effort publishers are both heard), the subject's
 ``/human/robot_description`` (transient local; rebuilds the kinematics),
-``/human/goal`` and ``/scene/obstacles`` (both optional, for the delta
-optimisation). At ``rate_hz`` it publishes the predicted future on
-``/human/predicted_trajectory`` (JointTrajectory), its key points on
-``/human/predicted_key_points`` (one LINE_STRIP per key point) and timings and
-counters on ``/diagnostics``. The logic is :class:`hmp_ros.online.OnlinePredictor`;
-this node converts messages and never dies of a bad input message.
+``/human/goal`` and ``/scene/obstacles`` (optional, for the delta
+optimisation), and for the robot ``/odom`` (nav_msgs/Odometry) and
+``/robot/goal`` (geometry_msgs/PoseStamped). Everything must be in
+``fixed_frame``; other frames are rejected with a throttled warning and a
+count in ``/diagnostics``.
+
+At ``rate_hz`` it publishes the person's predicted future on
+``/human/predicted_trajectory`` (JointTrajectory; when optimised, the
+network's own prediction also on ``/human/network_trajectory``), its key
+points on ``/human/predicted_key_points`` and its base on
+``/human/predicted_path`` (nav_msgs/Path). At ``plan_rate_hz``, whenever a
+robot goal and a fresh robot state (received within ``odom_timeout``) are
+there, it optimises the person's delta and the robot's trajectory jointly and
+publishes ``/robot/planned_path`` (nav_msgs/Path, one pose per predicted step
+stamped at its time, the first the robot's current pose),
+``/robot/planned_trajectory`` (JointTrajectory of the robot's joints),
+footprint markers on ``/robot/plan_markers`` and the jointly predicted person.
+A solve that falls back gives a stopping plan (the robot stays where it is),
+flagged in ``/diagnostics`` with the plan's predicted clearance.
+
+Prediction and planning run in their own callback groups on a
+multi-threaded executor, off the subscriptions, each on the newest data (no
+backlog); torch uses ``threads`` intra-op threads (1 by default: a robot's
+computer runs other processes, and one thread per solve keeps the cycle time
+steady under load). The logic is :class:`hmp_ros.online.OnlinePredictor`
+and :class:`hmp_ros.robot_plan.JointPlanner`; this node converts messages and
+never dies of a bad input message.
 """
 
 from __future__ import annotations
@@ -19,15 +41,21 @@ import sys
 from pathlib import Path
 from typing import List, Optional
 
+import numpy as np
+
 import rclpy
+import torch
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PointStamped
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from nav_msgs.msg import Odometry, Path as PathMsg
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -37,11 +65,17 @@ from hmp_ros.bag_io import FRAME_ID, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC
 from hmp_ros.kinematics import HumanModel
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.online import DEFAULT_HORIZON, MAX_HORIZON, OnlinePredictor, Prediction
-from hmp_ros.optim.config import OptimizationConfig
+from hmp_ros.optim.config import SOLVER_METHODS, OptimizationConfig
+from hmp_ros.robot_plan import (DEFAULT_PLAN_HORIZON, DEFAULT_STATE_TIMEOUT, JointPlanner,
+                                PlannerNotReady, RobotPlan)
 from hmp_ros.skeleton import KEY_POINTS, STATE_NAMES
+from msg_adapters.footprint import footprint_markers
 from msg_adapters.joint_state import joint_state_to_array
 from msg_adapters.markers import MarkerScene
+from msg_adapters.path import poses_to_path
+from msg_adapters.robot import FrameMismatchError, check_frame, odometry_to_pose, pose_stamped_to_pose
 from msg_adapters.time import ns_to_stamp_fields
+from msg_adapters.trajectory import arrays_to_joint_trajectory
 
 from .entry import run_node
 
@@ -49,7 +83,16 @@ GOAL_TOPIC = '/human/goal'
 OBSTACLES_TOPIC = '/scene/obstacles'
 TRAJECTORY_TOPIC = '/human/predicted_trajectory'
 KEY_POINTS_TOPIC = '/human/predicted_key_points'
+NETWORK_TOPIC = '/human/network_trajectory'
+HUMAN_PATH_TOPIC = '/human/predicted_path'
+ODOM_TOPIC = '/odom'
+ROBOT_GOAL_TOPIC = '/robot/goal'
+PLAN_PATH_TOPIC = '/robot/planned_path'
+PLAN_TRAJECTORY_TOPIC = '/robot/planned_trajectory'
+PLAN_MARKERS_TOPIC = '/robot/plan_markers'
 DIAGNOSTICS_TOPIC = '/diagnostics'
+# Share of a planning cycle the joint solve may use.
+PLAN_SHARE = 0.8
 KEY_POINTS_NS = 'hmp_predicted_key_points'
 LOG_THROTTLE_S = 5.0
 # Share of a prediction cycle the solver may use when the config sets no wall time.
@@ -65,6 +108,15 @@ def _default_model() -> str:
 
     path = default_model_path()
     return '' if path is None else str(path)
+
+
+def _default_robot() -> str:
+    from hmp_ros.resources import config_path
+
+    try:
+        return str(config_path('robot_mobile_base.urdf'))
+    except FileNotFoundError:
+        return ''
 
 
 def _default_config() -> str:
@@ -132,6 +184,46 @@ class PredictorNode(Node):
             type=ParameterType.PARAMETER_STRING,
             description="Torch device of the network ('cpu', 'cuda', 'cuda:1', ...).",
             read_only=True))
+        self.declare_parameter('fixed_frame', FRAME_ID, ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='Frame of every input and output (on a robot usually map or odom).',
+            read_only=True))
+        self.declare_parameter('plan', True, ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL,
+            description='Plan the robot when /robot/goal and /odom are there.',
+            read_only=True))
+        self.declare_parameter('plan_rate_hz', 10.0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description='Robot plans per second.',
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)],
+            read_only=True))
+        self.declare_parameter('plan_horizon', DEFAULT_PLAN_HORIZON, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER,
+            description='Planned steps at the model rate (60 = 2 s at 30 Hz).',
+            integer_range=[IntegerRange(from_value=2, to_value=240, step=1)],
+            read_only=True))
+        self.declare_parameter('robot_urdf', _default_robot(), ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='Robot URDF (file); default: the planar mobile base of config/.',
+            read_only=True))
+        self.declare_parameter('robot_frame', '', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='Robot frame the goal is for; empty: the URDF\'s first collision link.',
+            read_only=True))
+        self.declare_parameter('odom_timeout', DEFAULT_STATE_TIMEOUT, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description='Seconds after which the last /odom is too old to plan from.',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0, step=0.0)],
+            read_only=True))
+        self.declare_parameter('solver', 'gauss_newton', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description=f'Optimiser: one of {", ".join(SOLVER_METHODS)} (lbfgs: the reference).',
+            read_only=True))
+        self.declare_parameter('threads', 1, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER,
+            description='Torch intra-op threads (1: steady cycle times beside other processes).',
+            integer_range=[IntegerRange(from_value=1, to_value=64, step=1)],
+            read_only=True))
 
         param = lambda name: self.get_parameter(name).value  # noqa: E731
         model_path = param('model_path')
@@ -145,7 +237,15 @@ class PredictorNode(Node):
         except (ValueError, RuntimeError, OSError) as err:
             raise PredictorNodeError(f'cannot load model {model_path}: {err}') from err
         rate_hz = float(param('rate_hz'))
+        torch.set_num_threads(int(param('threads')))
+        self.fixed_frame = str(param('fixed_frame'))
+        if not self.fixed_frame:
+            raise PredictorNodeError("'fixed_frame' must not be empty")
         config = self._load_config(param('config'))
+        solver = str(param('solver'))
+        if solver not in SOLVER_METHODS:
+            raise PredictorNodeError(f"'solver' must be one of {SOLVER_METHODS}, got {solver!r}")
+        config = config.with_solver(method=solver)
         budget = float(param('solve_time_budget'))
         if budget > 0:
             config = config.with_solver(wall_time=budget)
@@ -159,6 +259,12 @@ class PredictorNode(Node):
             raise PredictorNodeError(str(err)) from err
         if self._online.optimise:
             self._online.warm_up()
+        self.plan_rate_hz = float(param('plan_rate_hz'))
+        self._planner: Optional[JointPlanner] = None
+        if bool(param('plan')):
+            self._planner = self._make_planner(param('robot_urdf'), param('robot_frame'),
+                                               config, int(param('plan_horizon')),
+                                               float(param('odom_timeout')))
 
         self.model_path = model_path
         self.invalid_messages = 0
@@ -166,20 +272,47 @@ class PredictorNode(Node):
         self.predictions = 0
         self._last_predicted: Optional[int] = None
         self.last_prediction: Optional[Prediction] = None
-        self._scene = MarkerScene(frame_id=FRAME_ID)
+        self.last_plan: Optional[RobotPlan] = None
+        self.plans = 0
+        self.plan_errors = 0
+        self.rejected = {'joint_states': 0, 'odom': 0, 'robot_goal': 0, 'goal': 0}
+        self.invalid_robot_messages = 0
+        self._plan_status = 'no plan yet'
+        self._scene = MarkerScene(frame_id=self.fixed_frame)
 
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state, reliable)
+        inputs = MutuallyExclusiveCallbackGroup()
+        # Sensor-data QoS (best effort, keep last): hears best-effort trackers and
+        # reliable publishers alike, and never queues old frames.
+        skeleton_qos = QoSProfile(depth=qos_profile_sensor_data.depth,
+                                  reliability=ReliabilityPolicy.BEST_EFFORT,
+                                  durability=qos_profile_sensor_data.durability,
+                                  history=qos_profile_sensor_data.history)
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state,
+                                 skeleton_qos, callback_group=inputs)
         self.create_subscription(
             String, ROBOT_DESCRIPTION_TOPIC, self._on_description,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10)
-        self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10)
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL), callback_group=inputs)
+        self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10, callback_group=inputs)
+        self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10,
+                                 callback_group=inputs)
+        self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom, skeleton_qos,
+                                 callback_group=inputs)
+        self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC, self._on_robot_goal, 10,
+                                 callback_group=inputs)
         self._trajectory_pub = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
+        self._network_pub = self.create_publisher(JointTrajectory, NETWORK_TOPIC, 10)
         self._markers_pub = self.create_publisher(MarkerArray, KEY_POINTS_TOPIC, 10)
+        self._human_path_pub = self.create_publisher(PathMsg, HUMAN_PATH_TOPIC, 10)
+        self._plan_path_pub = self.create_publisher(PathMsg, PLAN_PATH_TOPIC, 10)
+        self._plan_trajectory_pub = self.create_publisher(JointTrajectory, PLAN_TRAJECTORY_TOPIC, 10)
+        self._plan_markers_pub = self.create_publisher(MarkerArray, PLAN_MARKERS_TOPIC, 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self._timer = self.create_timer(1.0 / rate_hz, self._on_timer)
+        self._timer = self.create_timer(1.0 / rate_hz, self._on_timer,
+                                        callback_group=MutuallyExclusiveCallbackGroup())
+        if self._planner is not None:
+            self._plan_timer = self.create_timer(1.0 / self.plan_rate_hz, self._on_plan_timer,
+                                                 callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(
             f'predicting {self._online.horizon} frames at {predictor.rate:g} Hz every '
             f'{1 / rate_hz:.3g} s with {model_path}'
@@ -189,6 +322,32 @@ class PredictorNode(Node):
     @property
     def online(self) -> OnlinePredictor:
         return self._online
+
+    @property
+    def planner(self) -> Optional[JointPlanner]:
+        return self._planner
+
+    def _make_planner(self, urdf: str, frame: str, config: OptimizationConfig, horizon: int,
+                      timeout: float) -> JointPlanner:
+        from hmp_ros.robot.model import RobotModel
+
+        if not urdf:
+            raise PredictorNodeError("no robot URDF: set 'robot_urdf' (or -p plan:=false)")
+        try:
+            robot = RobotModel.from_urdf(urdf, [frame] if frame else None)
+            planner = JointPlanner(self._online, robot, config, horizon, frame or None, timeout)
+        except (ValueError, FileNotFoundError, ImportError) as err:
+            raise PredictorNodeError(f'robot {urdf}: {err}') from err
+        if not planner.planar:
+            raise PredictorNodeError(
+                f'robot {robot.name!r}: only the planar base (joints base_x, base_y, base_yaw) '
+                'is planned from /odom so far')
+        return planner
+
+    def _reject(self, what: str, err: Exception) -> None:
+        self.rejected[what] += 1
+        self.get_logger().warning(f'{what} rejected ({self.rejected[what]} so far): {err}',
+                                  throttle_duration_sec=LOG_THROTTLE_S)
 
     def _load_config(self, path: str) -> OptimizationConfig:
         if not path:
@@ -200,6 +359,11 @@ class PredictorNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            check_frame(msg.header.frame_id, self.fixed_frame, 'JointState')
+        except FrameMismatchError as err:
+            self._reject('joint_states', err)
+            return
         try:
             stamp_ns, positions = joint_state_to_array(msg)
             if stamp_ns == 0:
@@ -231,9 +395,8 @@ class PredictorNode(Node):
 
     def _on_goal(self, msg: PointStamped) -> None:
         frame = msg.header.frame_id
-        if frame and frame != FRAME_ID:
-            self.get_logger().warning(f'goal in frame {frame!r} ignored: goals must be in '
-                                      f'{FRAME_ID!r}', throttle_duration_sec=LOG_THROTTLE_S)
+        if frame and frame != self.fixed_frame:
+            self._reject('goal', FrameMismatchError(frame, self.fixed_frame, 'goal'))
             return
         point = [msg.point.x, msg.point.y, msg.point.z]
         if not all(math.isfinite(v) for v in point):
@@ -241,6 +404,36 @@ class PredictorNode(Node):
             self.get_logger().info('goal cleared (non-finite point)')
             return
         self._online.set_goal(point)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        if self._planner is None:
+            return
+        try:
+            pose = odometry_to_pose(msg, self.fixed_frame)
+            q = self._planner.configuration_from_pose(pose.position, pose.yaw)
+            # Freshness is judged by when it arrived (the node's clock), so that
+            # a robot and a tracker on different clocks still work.
+            self._planner.set_state(self.get_clock().now().nanoseconds, q)
+        except FrameMismatchError as err:
+            self._reject('odom', err)
+        except (ValueError, TypeError, AttributeError) as err:
+            self.invalid_robot_messages += 1
+            self.get_logger().warning(f'invalid Odometry ignored: {err}',
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _on_robot_goal(self, msg: PoseStamped) -> None:
+        if self._planner is None:
+            return
+        try:
+            pose = pose_stamped_to_pose(msg, self.fixed_frame)
+            self._planner.set_goal(pose.position)
+            self.get_logger().info(f'robot goal ({pose.position[0]:.2f}, {pose.position[1]:.2f})')
+        except FrameMismatchError as err:
+            self._reject('robot_goal', err)
+        except (ValueError, TypeError, AttributeError) as err:
+            self.invalid_robot_messages += 1
+            self.get_logger().warning(f'invalid robot goal ignored: {err}',
+                                      throttle_duration_sec=LOG_THROTTLE_S)
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         scene = self._scene.update(msg)
@@ -268,29 +461,93 @@ class PredictorNode(Node):
         self._last_predicted = prediction.last_stamp_ns
         self.last_prediction = prediction
         self.predictions += 1
-        self._trajectory_pub.publish(self.trajectory_message(prediction))
-        self._markers_pub.publish(self.key_point_markers(prediction))
+        self._publish_prediction(prediction)
         self._publish_diagnostics(now, prediction, prediction.reason or 'optimised')
+
+    def _publish_prediction(self, prediction: Prediction) -> None:
+        self._trajectory_pub.publish(self.trajectory_message(prediction, self.fixed_frame))
+        if prediction.optimised and prediction.network_states_urdf is not None:
+            self._network_pub.publish(arrays_to_joint_trajectory(
+                JointTrajectory, prediction.last_stamp_ns, prediction.time_from_start_ns,
+                prediction.network_states_urdf, STATE_NAMES, self.fixed_frame))
+        self._markers_pub.publish(self.key_point_markers(prediction, self.fixed_frame))
+        states = prediction.states_urdf
+        self._human_path_pub.publish(poses_to_path(
+            PathMsg, prediction.stamps_ns, states[:, :3], states[:, 5], self.fixed_frame,
+            prediction.last_stamp_ns))
+
+    def _on_plan_timer(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        planner = self._planner
+        ready, why = planner.ready(now)
+        if not ready:
+            self._plan_status = why
+            self._publish_diagnostics(now, None, why)
+            return
+        try:
+            plan = planner.plan(now, PLAN_SHARE / self.plan_rate_hz)
+        except PlannerNotReady as err:
+            self._plan_status = str(err)
+            return
+        except Exception as err:  # noqa: BLE001 - a cycle may fail, the node must not
+            self.plan_errors += 1
+            self._plan_status = f'planning failed: {err}'
+            self.get_logger().error(f'planning failed ({self.plan_errors} so far): {err}',
+                                    throttle_duration_sec=LOG_THROTTLE_S)
+            self._publish_stop(now)
+            self._publish_diagnostics(now, None, self._plan_status, error=True)
+            return
+        self.last_plan = plan
+        self.plans += 1
+        self._plan_status = ('stopping: ' + plan.reason) if plan.stopped else \
+            ('planned' if plan.clear else 'planned, not clear of the safety distance')
+        self.publish_plan(plan)
+        self._publish_prediction(plan.human)
+        self._publish_diagnostics(now, None, self._plan_status)
+
+    def publish_plan(self, plan: RobotPlan) -> None:
+        frame = self.fixed_frame
+        self._plan_path_pub.publish(poses_to_path(PathMsg, plan.stamps_ns, plan.positions,
+                                                  plan.yaws, frame, int(plan.stamps_ns[0])))
+        self._plan_trajectory_pub.publish(arrays_to_joint_trajectory(
+            JointTrajectory, int(plan.stamps_ns[0]), plan.stamps_ns - plan.stamps_ns[0], plan.q,
+            self._planner.robot.joint_names, frame))
+        self._plan_markers_pub.publish(footprint_markers(
+            MarkerArray, int(plan.stamps_ns[0]), plan.positions, plan.yaws,
+            max(self._planner.radius, 0.01), frame, stop=plan.stopped))
+
+    def _publish_stop(self, now_ns: int) -> None:
+        """A plan that holds the robot where it is (after a failed cycle)."""
+        state = self._planner.state
+        if state is None:
+            return
+        steps = self._planner.horizon + 1
+        stamps = now_ns + np.round(np.arange(steps) * self._online.frame_ns).astype(np.int64)
+        q = np.repeat(state.q[None], steps, axis=0)
+        positions = self._planner.robot.positions(q)[:, self._planner.robot.frames.index(
+            self._planner.frame)]
+        self._plan_path_pub.publish(poses_to_path(PathMsg, stamps, positions, q[:, 2],
+                                                  self.fixed_frame, now_ns))
 
     # ------------------------------------------------------------- messages
     @staticmethod
-    def trajectory_message(prediction: Prediction) -> JointTrajectory:
+    def trajectory_message(prediction: Prediction, frame_id: str = FRAME_ID) -> JointTrajectory:
         msg = JointTrajectory()
         msg.header.stamp = _stamp(prediction.last_stamp_ns)
-        msg.header.frame_id = FRAME_ID
+        msg.header.frame_id = frame_id
         msg.joint_names = list(STATE_NAMES)
         msg.points = [JointTrajectoryPoint(positions=row, time_from_start=_duration(dt))
                       for row, dt in zip(prediction.states_urdf, prediction.time_from_start_ns)]
         return msg
 
     @staticmethod
-    def key_point_markers(prediction: Prediction) -> MarkerArray:
+    def key_point_markers(prediction: Prediction, frame_id: str = FRAME_ID) -> MarkerArray:
         stamp = _stamp(prediction.last_stamp_ns)
         markers = []
         for i, name in enumerate(KEY_POINTS):
             marker = Marker()
             marker.header.stamp = stamp
-            marker.header.frame_id = FRAME_ID
+            marker.header.frame_id = frame_id
             marker.ns = KEY_POINTS_NS
             marker.id = i
             marker.type = Marker.LINE_STRIP
@@ -343,16 +600,69 @@ class PredictorNode(Node):
             if latest.solver is not None:
                 values['solver_status'] = latest.solver['status']
                 values['solver_iterations'] = latest.solver['iterations']
-        status.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
-                         for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
+            if latest.goal_error is not None:
+                values['goal_error_m'] = f'{latest.goal_error:.4f}'
+        values.update({f'rejected_{k}': v for k, v in self.rejected.items()})
+        status.values = _key_values(values)
+        statuses = [status]
+        if self._planner is not None:
+            statuses.append(self._plan_diagnostics())
+        msg = DiagnosticArray(status=statuses)
         msg.header.stamp = _stamp(now_ns)
         self._diagnostics_pub.publish(msg)
 
 
+    def _plan_diagnostics(self) -> DiagnosticStatus:
+        plan = self.last_plan
+        status = DiagnosticStatus(name='hmp_predictor: robot plan', hardware_id='hmp_predictor',
+                                  message=self._plan_status)
+        values = {'plans': self.plans, 'plan_errors': self.plan_errors,
+                  'stops': self._planner.stops, 'invalid_robot_messages': self.invalid_robot_messages,
+                  'rejected_odom': self.rejected['odom'],
+                  'rejected_robot_goal': self.rejected['robot_goal'],
+                  'has_goal': self._planner.goal is not None,
+                  'has_state': self._planner.state is not None}
+        level = DiagnosticStatus.OK
+        if plan is not None:
+            values.update({
+                'plan_stamp_ns': int(plan.stamps_ns[0]),
+                'min_distance_m': f'{plan.min_distance:.3f}',
+                'clear': plan.clear,
+                'stopped': plan.stopped,
+                'robot_goal_error_m': f'{plan.goal_error:.3f}',
+                'plan_solve_time_ms': f'{plan.solve_time * 1e3:.2f}',
+                'plan_predict_time_ms': f'{plan.predict_time * 1e3:.2f}',
+                'plan_iterations': plan.solver.get('iterations', 0),
+                'plan_solver_status': plan.solver.get('status', ''),
+                'plan_warm_started': plan.warm_started,
+            })
+            if plan.stopped or not plan.clear:
+                level = DiagnosticStatus.WARN
+        if self.plan_errors and self._plan_status.startswith('planning failed'):
+            level = DiagnosticStatus.ERROR
+        status.level = level
+        status.values = _key_values(values)
+        return status
+
+
+def _key_values(values) -> List[KeyValue]:
+    return [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
+            for k, v in values.items()]
+
+
+def spin(node: Node) -> None:
+    """Spin on a multi-threaded executor: inputs, prediction and planning in parallel."""
+    executor = MultiThreadedExecutor(num_threads=3, context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        executor.shutdown()
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Run the predictor until Ctrl-C; non-zero when it cannot start."""
-    return run_node('hmp_predictor', PredictorNode, rclpy.spin,
+    return run_node('hmp_predictor', PredictorNode, spin,
                     (PredictorNodeError, InvalidParameterValueException), args)
 
 

@@ -33,7 +33,7 @@ class Weights:
     robot_smoothness: float = 1000.0  # lambda_6  c_smooth
     human_robot: float = 1.0e5      # lambda_7  c_j
     robot_velocity: float = 1.0     # c_v = sum_t |x_t - x_{t-1}|^2 (not in the paper; see optimization.yaml)
-    robot_speed: float = 1.0e5      # c_s: squared hinge on steps beyond the URDF velocity limits
+    robot_speed: float = 1.0e7      # c_s: squared hinge on steps beyond the URDF velocity limits
 
 
 @dataclass(frozen=True)

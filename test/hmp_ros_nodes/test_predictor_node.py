@@ -199,6 +199,7 @@ def test_bad_messages_do_not_kill_the_node(context, checkpoint, motion):
         assert run.wait_for(lambda: trajectory_for(run.harness, first) is not None)
         bad = JointState(name=['baseTransX'], position=[0.0, 1.0])       # 1 name, 2 values
         bad.header.stamp.sec = 2000
+        bad.header.frame_id = 'world'
         run.harness.states_pub.publish(bad)
         nan = array_to_joint_state(JointState, T0_NS + round(35 * FRAME_NS), motion[35])
         nan.position[7] = math.nan

@@ -1,0 +1,93 @@
+"""The robot side of the online core (JointPlanner) and the closed-loop crossing,
+with the shipped network, real recorded walks (the shipped test-split bags) and
+the mobile base through Pinocchio."""
+
+import numpy as np
+import pytest
+import torch
+
+from hmp_ros.bag_io import read_human_bag
+from hmp_ros.evaluation.closed_loop import run_closed_loop
+from hmp_ros.kinematics import HumanModel
+from hmp_ros.online import OnlinePredictor
+from hmp_ros.optim.config import OptimizationConfig
+from hmp_ros.resources import config_path
+from hmp_ros.robot.model import RobotModel
+from hmp_ros.robot_plan import JointPlanner, PlannerNotReady
+from hmp_ros.sample_bags import shipped_walking_bags
+from hmp_ros.scene import Scene, Sphere
+
+torch.set_num_threads(1)
+MODEL = config_path('optimization.yaml').parents[1] / 'models' / 'hmp_default.safetensors'
+
+
+@pytest.fixture(scope='module')
+def recording():
+    return read_human_bag(shipped_walking_bags()[0])
+
+
+def planner_for(recording, config=None, horizon=30):
+    human = HumanModel.from_urdf_string(recording.urdf)
+    online = OnlinePredictor.from_checkpoint(MODEL, human=human, config=config)
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    return JointPlanner(online, robot, config, horizon=horizon)
+
+
+def feed(planner, recording, frames):
+    for stamp, state in zip(recording.stamps_ns[:frames], recording.states[:frames]):
+        planner.online.add(int(stamp), state)
+    return int(recording.stamps_ns[frames - 1])
+
+
+def test_plan_starts_at_the_robot_and_steps_at_the_model_rate(recording):
+    planner = planner_for(recording)
+    now = feed(planner, recording, 40)
+    with pytest.raises(PlannerNotReady, match='no robot goal'):
+        planner.plan(now)
+    planner.set_goal([3.0, 1.0])
+    with pytest.raises(PlannerNotReady, match='no robot state'):
+        planner.plan(now)
+    q0 = planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3)
+    planner.set_state(now, q0)
+    plan = planner.plan(now)
+    assert plan.q.shape == (31, 3) and plan.stamps_ns.shape == (31,)
+    np.testing.assert_array_equal(plan.q[0], q0)
+    assert plan.stamps_ns[0] == now
+    np.testing.assert_allclose(np.diff(plan.stamps_ns), 1e9 / 30, atol=1)
+    assert not plan.stopped and plan.human.last_stamp_ns == now
+    # heading for the goal, within the URDF's speed limit (1.5 m/s per axis)
+    assert np.linalg.norm(plan.positions[-1, :2] - [3.0, 1.0]) < np.linalg.norm([2.5, 0.0])
+    assert np.abs(np.diff(plan.q[:, :2], axis=0)).max() <= 1.5 / 30 * 1.05
+    # a stale robot state is not planned from
+    with pytest.raises(PlannerNotReady, match='old'):
+        planner.plan(now + 10**9)
+
+
+def test_falls_back_to_a_stopping_plan(recording):
+    # The robot starts deep inside an obstacle whose potential overflows: the
+    # solve's guard trips and the plan holds the robot where it is.
+    config = OptimizationConfig.default().replace(alpha=2000.0)
+    planner = planner_for(recording, config)
+    now = feed(planner, recording, 40)
+    planner.online.set_scene(Scene([Sphere([0.5, 1.0, 0.6], 1.0, name='ball')]))
+    q0 = planner.configuration_from_pose([0.5, 1.0], 0.0)
+    planner.set_state(now, q0)
+    planner.set_goal([4.0, 1.0])
+    plan = planner.plan(now)
+    assert plan.stopped and 'non-finite' in plan.reason
+    np.testing.assert_array_equal(plan.q, np.repeat(q0[None], 31, axis=0))
+    assert planner.stops == 1
+
+
+def test_closed_loop_crossing_is_clear_and_gets_closer(recording):
+    human = HumanModel.from_urdf_string(recording.urdf)
+    planner = planner_for(recording, horizon=60)
+    run = run_closed_loop(recording.stamps_ns, recording.states, human, planner, budget=0.08)
+    m = run.metrics
+    assert m['plans'] > 20 and m['stops'] == 0
+    assert not m['collision'] and m['min_distance'] >= m['safety_distance']
+    assert m['final_distance_to_goal'] < 0.5 * m['start_distance_to_goal']
+    # The straight line would have hit the person: the crossing is a real one.
+    line = run.start + np.linspace(0, 1, 50)[:, None] * (run.goal - run.start)
+    gaps = np.linalg.norm(run.truth_points[:, :, None, :2] - line[None, None], axis=-1)
+    assert gaps.min() < 0.1
