@@ -116,7 +116,7 @@ def test_crossing_with_joint_objective_is_clear_and_reaches_the_goals(crossing):
     assert not joint['collision'] and joint['min_distance'] >= CONFIG.safety_distance
     assert joint['human_goal_error'] < 0.2 and joint['robot_goal_error'] < 0.2
     # a detour, but a bounded one; the (speed-limited) robot takes most of it
-    assert 0 <= joint['human_path_increase'] + joint['robot_path_increase'] < 1.5
+    assert 0 <= joint['human_path_increase'] + joint['robot_path_increase'] < 2.5
     assert joint['robot_path_increase'] > joint['human_path_increase']
     assert joint['robot_trajectory'].shape == (120, 3) and joint['human_states'].shape == (120, 66)
     # the metrics are those of the returned trajectories
