@@ -17,6 +17,7 @@ COMMANDS = {
     'synth': ('hmp_ros.commands.synth', 'write a procedural motion of the default human'),
     'evaluate': ('hmp_ros.commands.evaluate', "run one of the paper's experiments"),
     'train': ('hmp_ros.commands.train', 'train the human motion network'),
+    'bench': ('hmp_ros.commands.bench', 'measure cycle times, solver quality and limits'),
 }
 
 
