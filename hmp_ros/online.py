@@ -47,7 +47,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Deque, Dict, List, Optional, Tuple, Union
+from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
@@ -68,6 +68,8 @@ MAX_HORIZON = 120
 NS_PER_S = 1_000_000_000
 # A buffered sample this close to a grid time is used as it is (no interpolation).
 SNAP_NS = 500_000
+# Frames a late cycle may still answer (the history buffer keeps them).
+CATCH_UP_FRAMES = 15
 # Hard cap of buffered samples per person (a 1 kHz source fills it in 4 s).
 MAX_BUFFERED = 4096
 
@@ -363,8 +365,10 @@ class OnlinePredictor:
         track.stamps.append(stamp)
         track.states.append(state.copy())
         track.accepted += 1
-        # Keep one sample before the window start (interpolation needs it) and one spare frame.
-        keep_from = stamp - self.window_ns - 2 * int(self.frame_ns)
+        # Keep one sample before the window start (interpolation needs it), one spare
+        # frame, and CATCH_UP_FRAMES more so that a late cycle can still answer the
+        # frames it missed (predict_many).
+        keep_from = stamp - self.window_ns - (2 + CATCH_UP_FRAMES) * int(self.frame_ns)
         while len(track.stamps) > 2 and track.stamps[1] <= keep_from:
             track.stamps.popleft()
             track.states.popleft()
@@ -403,6 +407,61 @@ class OnlinePredictor:
         offsets = np.round(np.arange(self.observed - 1, -1, -1) * self.frame_ns).astype(np.int64)
         grid = newest - offsets
         return grid, resample_states(stamps, buffered, grid)
+
+    def pending_stamps(self, after_ns: Optional[int], person: str = DEFAULT_PERSON,
+                       most: int = CATCH_UP_FRAMES) -> List[int]:
+        """Buffered stamps newer than ``after_ns`` that a full history ends at
+        (oldest first, the newest ``most`` of them): frames not answered yet."""
+        with self._lock:
+            track = self._tracks.get(person)
+            if track is None or not track.stamps:
+                return []
+            first = track.stamps[0] + self.window_ns - SNAP_NS
+            out = [s for s in track.stamps if s >= first and (after_ns is None or s > after_ns)]
+        return [int(s) for s in out[-most:]]
+
+    def history_at(self, end_ns: int, person: str = DEFAULT_PERSON) -> np.ndarray:
+        """URDF states (H, 66) at the model rate ending at buffered stamp ``end_ns``."""
+        with self._lock:
+            track = self._tracks.get(person)
+            if track is None or not track.stamps or end_ns - track.stamps[0] < self.window_ns - SNAP_NS:
+                raise NotReadyError(self._not_ready_message(person))
+            stamps = np.fromiter(track.stamps, np.int64, len(track.stamps))
+            buffered = np.stack(track.states)
+        offsets = np.round(np.arange(self.observed - 1, -1, -1) * self.frame_ns).astype(np.int64)
+        return resample_states(stamps, buffered, int(end_ns) - offsets)
+
+    def predict_many(self, end_stamps_ns: Sequence[int], person: str = DEFAULT_PERSON,
+                     now_ns: Optional[int] = None) -> List[Prediction]:
+        """The network's prediction (no optimisation) for each of several end stamps
+        of one person, in one batched pass: a cycle that ran late answers every
+        frame it missed at the cost of about one prediction."""
+        ends, histories = [], []
+        for end in end_stamps_ns:
+            try:
+                histories.append(state_layout.urdf_to_expmap(self.history_at(int(end), person),
+                                                             time_axis=0))
+                ends.append(int(end))
+            except NotReadyError:   # trimmed from the buffer meanwhile
+                continue
+        if not ends:
+            return []
+        histories = np.stack(histories)
+        horizon = self.horizon
+        start = time.perf_counter()
+        future = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
+        predict_time = time.perf_counter() - start
+        with torch.no_grad():
+            points = self.human.torch_key_points(future, 'expmap').numpy()
+        urdf = state_layout.expmap_to_urdf(future.numpy())
+        steps = np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
+        out = []
+        for i, end in enumerate(ends):
+            age = 0.0 if now_ns is None else (int(now_ns) - end) / NS_PER_S
+            out.append(Prediction(person, end + steps, urdf[i], points[i], False, False, 0.0,
+                                  predict_time, end, self.rate, age, reason='network (batched)',
+                                  network_states_urdf=urdf[i]))
+        return out
 
     def _not_ready_message(self, person: str) -> str:
         track = self._tracks.get(person)

@@ -144,9 +144,14 @@ class JointPlanner:
             q[2] = self._state.q[2] + math.remainder(q[2] - self._state.q[2], 2 * math.pi)
         self._state = RobotState(int(stamp_ns), q)
 
-    def set_goal(self, position) -> None:
-        """Goal of the tracked frame (2 or 3 values, metres); None clears it."""
+    def set_goal(self, position) -> bool:
+        """Goal of the tracked frame (2 or 3 values, metres); None clears it.
+
+        Returns True when the goal changed (by more than 1 mm): only then is the
+        warm start dropped, so a goal that is re-sent every cycle costs nothing.
+        """
         if position is None:
+            changed = self._goal is not None
             self._goal = None
         else:
             goal = np.asarray(position, dtype=np.float64).reshape(-1)
@@ -154,9 +159,13 @@ class JointPlanner:
                 raise ValueError(f'robot goal must be 2 or 3 finite values, got {position!r}')
             if self.planar:
                 goal = goal[:2]
+            changed = self._goal is None or self._goal.shape != goal.shape \
+                or float(np.abs(self._goal - goal).max()) > 1e-3
             self._goal = goal
-        self._warm.reset()
-        self._warm_stamp = None
+        if changed:
+            self._warm.reset()
+            self._warm_stamp = None
+        return changed
 
     @property
     def goal(self) -> Optional[np.ndarray]:

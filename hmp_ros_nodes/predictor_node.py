@@ -25,9 +25,10 @@ footprint markers on ``/robot/plan_markers`` and the jointly predicted person.
 A solve that falls back gives a stopping plan (the robot stays where it is),
 flagged in ``/diagnostics`` with the plan's predicted clearance.
 
-Prediction and planning run in their own callback groups on a
-multi-threaded executor, off the subscriptions, each on the newest data (no
-backlog); torch uses ``threads`` intra-op threads (1 by default: a robot's
+Prediction and planning are timer cycles of their own, off the
+subscriptions (which only buffer), each on the newest data (no backlog;
+frames that came in while a plan was being made are answered in one batched
+pass of the network); torch uses ``threads`` intra-op threads (1 by default: a robot's
 computer runs other processes, and one thread per solve keeps the cycle time
 steady under load). The logic is :class:`hmp_ros.online.OnlinePredictor`
 and :class:`hmp_ros.robot_plan.JointPlanner`; this node converts messages and
@@ -38,6 +39,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 from pathlib import Path
 from typing import List, Optional
 
@@ -53,7 +55,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -237,7 +239,9 @@ class PredictorNode(Node):
         except (ValueError, RuntimeError, OSError) as err:
             raise PredictorNodeError(f'cannot load model {model_path}: {err}') from err
         rate_hz = float(param('rate_hz'))
-        torch.set_num_threads(int(param('threads')))
+        self.threads = int(param('threads'))
+        self._thread_state = threading.local()
+        self._use_threads()
         self.fixed_frame = str(param('fixed_frame'))
         if not self.fixed_frame:
             raise PredictorNodeError("'fixed_frame' must not be empty")
@@ -281,10 +285,11 @@ class PredictorNode(Node):
         self._scene = MarkerScene(frame_id=self.fixed_frame)
 
         inputs = MutuallyExclusiveCallbackGroup()
-        # Sensor-data QoS (best effort, keep last): hears best-effort trackers and
-        # reliable publishers alike, and never queues old frames.
-        skeleton_qos = QoSProfile(depth=qos_profile_sensor_data.depth,
-                                  reliability=ReliabilityPolicy.BEST_EFFORT,
+        # Best effort (as sensor data): hears best-effort trackers and reliable
+        # publishers alike. The queue is deep enough for a second of frames at
+        # 100 Hz, so that frames arriving during a long cycle are buffered (cheap)
+        # rather than lost; the compute cycles still take only the newest.
+        skeleton_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                                   durability=qos_profile_sensor_data.durability,
                                   history=qos_profile_sensor_data.history)
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state,
@@ -308,11 +313,13 @@ class PredictorNode(Node):
         self._plan_trajectory_pub = self.create_publisher(JointTrajectory, PLAN_TRAJECTORY_TOPIC, 10)
         self._plan_markers_pub = self.create_publisher(MarkerArray, PLAN_MARKERS_TOPIC, 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self._timer = self.create_timer(1.0 / rate_hz, self._on_timer,
-                                        callback_group=MutuallyExclusiveCallbackGroup())
-        if self._planner is not None:
-            self._plan_timer = self.create_timer(1.0 / self.plan_rate_hz, self._on_plan_timer,
-                                                 callback_group=MutuallyExclusiveCallbackGroup())
+        # One compute timer: each tick is a planning cycle when a plan is due (and
+        # possible), else a prediction cycle. Two timers (or threads) would
+        # compete for the CPU: memory-bound and holding the GIL between small
+        # torch ops, they slow each other down more than they gain.
+        self._next_plan_ns = 0
+        self._plan_period_ns = int(1e9 / self.plan_rate_hz)
+        self._timer = self.create_timer(1.0 / max(rate_hz, self.plan_rate_hz), self._on_timer)
         self.get_logger().info(
             f'predicting {self._online.horizon} frames at {predictor.rate:g} Hz every '
             f'{1 / rate_hz:.3g} s with {model_path}'
@@ -343,6 +350,13 @@ class PredictorNode(Node):
                 f'robot {robot.name!r}: only the planar base (joints base_x, base_y, base_yaw) '
                 'is planned from /odom so far')
         return planner
+
+    def _use_threads(self) -> None:
+        """torch's intra-op thread count is per calling thread (OpenMP): set it in
+        every executor thread that computes, once."""
+        if not getattr(self._thread_state, 'set', False):
+            torch.set_num_threads(self.threads)
+            self._thread_state.set = True
 
     def _reject(self, what: str, err: Exception) -> None:
         self.rejected[what] += 1
@@ -426,8 +440,9 @@ class PredictorNode(Node):
             return
         try:
             pose = pose_stamped_to_pose(msg, self.fixed_frame)
-            self._planner.set_goal(pose.position)
-            self.get_logger().info(f'robot goal ({pose.position[0]:.2f}, {pose.position[1]:.2f})')
+            if self._planner.set_goal(pose.position):
+                self.get_logger().info(f'robot goal ({pose.position[0]:.2f}, '
+                                       f'{pose.position[1]:.2f})')
         except FrameMismatchError as err:
             self._reject('robot_goal', err)
         except (ValueError, TypeError, AttributeError) as err:
@@ -443,14 +458,27 @@ class PredictorNode(Node):
                                       throttle_duration_sec=LOG_THROTTLE_S)
 
     def _on_timer(self) -> None:
+        self._use_threads()
         now = self.get_clock().now().nanoseconds
+        if self._planner is not None and now >= self._next_plan_ns:
+            self._next_plan_ns = max(self._next_plan_ns + self._plan_period_ns, now)
+            if self._on_plan_timer():
+                return
         if not self._online.ready():
             self._publish_diagnostics(now, None, 'waiting for history')
             return
-        if self._online.last_stamp() == self._last_predicted:
+        newest = self._online.last_stamp()
+        if newest == self._last_predicted:
             self._publish_diagnostics(now, None, 'no new state since the last prediction')
             return
         try:
+            # Frames that came in since the last cycle and were not answered get the
+            # network's prediction in one batched pass; the newest gets the full step.
+            missed = [s for s in self._online.pending_stamps(self._last_predicted)
+                      if s != newest]
+            for earlier in self._online.predict_many(missed, now_ns=now):
+                self.predictions += 1
+                self._publish_prediction(earlier, full=False)
             prediction = self._online.step(now)
         except Exception as err:  # noqa: BLE001 - a cycle may fail, the node must not
             self.errors += 1
@@ -464,8 +492,13 @@ class PredictorNode(Node):
         self._publish_prediction(prediction)
         self._publish_diagnostics(now, prediction, prediction.reason or 'optimised')
 
-    def _publish_prediction(self, prediction: Prediction) -> None:
+    def _publish_prediction(self, prediction: Prediction, full: bool = True) -> None:
+        """The trajectory; with ``full`` also the network's, the key points and the path
+        (frames answered late get the trajectory only: building messages in Python
+        costs milliseconds, and the visualisation only needs the newest)."""
         self._trajectory_pub.publish(self.trajectory_message(prediction, self.fixed_frame))
+        if not full:
+            return
         if prediction.optimised and prediction.network_states_urdf is not None:
             self._network_pub.publish(arrays_to_joint_trajectory(
                 JointTrajectory, prediction.last_stamp_ns, prediction.time_from_start_ns,
@@ -476,19 +509,24 @@ class PredictorNode(Node):
             PathMsg, prediction.stamps_ns, states[:, :3], states[:, 5], self.fixed_frame,
             prediction.last_stamp_ns))
 
-    def _on_plan_timer(self) -> None:
+    def _on_plan_timer(self) -> bool:
+        """One planning cycle; True when it took the tick (planned or failed)."""
         now = self.get_clock().now().nanoseconds
         planner = self._planner
         ready, why = planner.ready(now)
         if not ready:
             self._plan_status = why
-            self._publish_diagnostics(now, None, why)
-            return
+            return False
+        missed = [s for s in self._online.pending_stamps(self._last_predicted)
+                  if s != self._online.last_stamp()]
         try:
+            for earlier in self._online.predict_many(missed, now_ns=now):
+                self.predictions += 1
+                self._publish_prediction(earlier, full=False)
             plan = planner.plan(now, PLAN_SHARE / self.plan_rate_hz)
         except PlannerNotReady as err:
             self._plan_status = str(err)
-            return
+            return False
         except Exception as err:  # noqa: BLE001 - a cycle may fail, the node must not
             self.plan_errors += 1
             self._plan_status = f'planning failed: {err}'
@@ -496,14 +534,21 @@ class PredictorNode(Node):
                                     throttle_duration_sec=LOG_THROTTLE_S)
             self._publish_stop(now)
             self._publish_diagnostics(now, None, self._plan_status, error=True)
-            return
+            return True
         self.last_plan = plan
         self.plans += 1
         self._plan_status = ('stopping: ' + plan.reason) if plan.stopped else \
             ('planned' if plan.clear else 'planned, not clear of the safety distance')
         self.publish_plan(plan)
-        self._publish_prediction(plan.human)
-        self._publish_diagnostics(now, None, self._plan_status)
+        human = plan.human
+        if human.horizon > self._online.horizon:   # published like every prediction
+            human = _first_frames(human, self._online.horizon)
+        self._last_predicted = human.last_stamp_ns
+        self.last_prediction = human
+        self.predictions += 1
+        self._publish_prediction(human)
+        self._publish_diagnostics(now, human, self._plan_status)
+        return True
 
     def publish_plan(self, plan: RobotPlan) -> None:
         frame = self.fixed_frame
@@ -645,14 +690,28 @@ class PredictorNode(Node):
         return status
 
 
+def _first_frames(prediction: Prediction, frames: int) -> Prediction:
+    import dataclasses
+
+    network = prediction.network_states_urdf
+    return dataclasses.replace(
+        prediction, stamps_ns=prediction.stamps_ns[:frames],
+        states_urdf=prediction.states_urdf[:frames], key_points=prediction.key_points[:frames],
+        network_states_urdf=None if network is None else network[:frames])
+
+
 def _key_values(values) -> List[KeyValue]:
     return [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
             for k, v in values.items()]
 
 
 def spin(node: Node) -> None:
-    """Spin on a multi-threaded executor: inputs, prediction and planning in parallel."""
-    executor = MultiThreadedExecutor(num_threads=3, context=node.context)
+    """Spin on a single-threaded executor (measured: rclpy's multi-threaded one
+    starves the inputs and halves the plan rate on two cores, its threads
+    contending for the GIL with the compute cycles). Frames that arrive during
+    a cycle wait in the subscription's queue, are buffered right after it, and
+    the next cycle takes the newest and answers the rest in one batch."""
+    executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
         executor.spin()

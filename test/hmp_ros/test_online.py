@@ -67,8 +67,10 @@ def test_ready_after_one_second_and_bounded_buffer(network, motion):
     fill(online, motion, 170, start=30)
     stats = online.stats()
     assert stats['accepted'] == stats['received'] == 200
-    # A ring buffer: the 1 s the network reads plus a few frames, not everything.
-    assert 30 <= stats['buffered'] <= 34
+    # A ring buffer: the 1 s the network reads plus the frames a late cycle may
+    # still answer, not everything.
+    from hmp_ros.online import CATCH_UP_FRAMES
+    assert 30 <= stats['buffered'] <= 34 + CATCH_UP_FRAMES
     grid, history = online.history()
     np.testing.assert_array_equal(history, motion[170:200])
     np.testing.assert_allclose(grid, stamps_at(200)[170:200], atol=1)  # ns rounding

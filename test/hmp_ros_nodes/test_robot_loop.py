@@ -1,0 +1,181 @@
+"""The robot in the loop: predictor_node in its own process plans a mobile base
+around a recorded person (a shipped test-split walk, never trained on) while a
+simulated robot in this process follows /robot/planned_path.
+
+Real nodes, real DDS traffic, the shipped network."""
+
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from hmp_ros.bag_io import read_human_bag
+from hmp_ros.kinematics import HumanModel
+from hmp_ros.optim.experiments import crossing_robot_task
+from hmp_ros.sample_bags import shipped_walking_bags
+from hmp_ros.skeleton import KEY_POINT_INDEX
+from msg_adapters.joint_state import array_to_joint_state
+from msg_adapters.path import path_to_arrays
+from msg_adapters.robot import StampedPose, pose_to_odometry, pose_to_pose_stamped
+
+OFFSET_NS = 10**12          # stamps of the bag start at 0, an "unstamped" value
+FRAME_NS = 1e9 / 30
+RADIUS, SAFETY = 0.3, 0.2
+
+
+class SimulatedRobot(Node):
+    """Plays the person, follows the latest plan, reports odometry."""
+
+    def __init__(self, context, recording, start, goal):
+        super().__init__('hmp_test_robot', context=context)
+        best_effort = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.states_pub = self.create_publisher(JointState, '/human/joint_states', best_effort)
+        self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        self.goal_pub = self.create_publisher(PoseStamped, '/robot/goal', 10)
+        self.lock = threading.Lock()
+        self.plans, self.trajectories, self.diagnostics = [], [], []
+        self.raw_trajectories, self.raw_diagnostics = [], []
+        # Raw (serialised) messages, decoded after the run: decoding every
+        # trajectory in Python while publishing would load this process enough
+        # to slow the node under test on two cores.
+        self.create_subscription(Path, '/robot/planned_path', self._keep(self.plans), 10)
+        self.create_subscription(JointTrajectory, '/human/predicted_trajectory',
+                                 self._keep(self.raw_trajectories), 100, raw=True)
+        self.create_subscription(DiagnosticArray, '/diagnostics',
+                                 self._keep(self.raw_diagnostics), 100, raw=True)
+        self.recording = recording
+        heading = float(np.arctan2(*(goal - start)[::-1]))
+        self.pose = np.array([start[0], start[1], heading])
+        self.goal = goal
+        self.executed = []
+
+    def _keep(self, into):
+        def callback(msg):
+            with self.lock:
+                into.append((time.monotonic(), msg))
+        return callback
+
+    def odometry(self, frame='world'):
+        pose = StampedPose(self.get_clock().now().nanoseconds, frame,
+                           np.array([self.pose[0], self.pose[1], 0.0]), self.pose[2])
+        self.odom_pub.publish(pose_to_odometry(Odometry, pose))
+
+    def follow(self, stamp_ns):
+        """Ideal tracking: the robot is where the latest plan puts it at this stamp."""
+        with self.lock:
+            latest = self.plans[-1][1] if self.plans else None
+        if latest is not None:
+            frame, stamps, positions, yaws = path_to_arrays(latest)
+            k = int(np.clip(np.searchsorted(stamps, stamp_ns), 0, len(stamps) - 1))
+            self.pose = np.array([positions[k, 0], positions[k, 1], yaws[k]])
+        self.executed.append(self.pose.copy())
+
+
+@pytest.fixture(scope='module')
+def crossing_run():
+    import rclpy
+
+    recording = read_human_bag(shipped_walking_bags()[0])
+    human = HumanModel.from_urdf_string(recording.urdf)
+    truth = human.key_points(recording.states)
+    frames = min(len(recording.states), 190)
+    # The robot's straight line meets the person 2 s after planning starts.
+    path = truth[30:150, KEY_POINT_INDEX['pelvis']]
+    start, goal = crossing_robot_task(path, len(path), length=3.0)
+
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'hmp_ros_nodes.predictor_node', '--ros-args',
+         '-p', 'rate_hz:=30.0', '-p', 'plan_rate_hz:=10.0', '-p', 'plan_horizon:=60'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    robot = SimulatedRobot(context, recording, start, goal)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(robot)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+    try:
+        deadline = time.monotonic() + 60
+        while robot.states_pub.get_subscription_count() < 1 or robot.odom_pub.get_subscription_count() < 1:
+            assert node.poll() is None, node.stdout.read()
+            assert time.monotonic() < deadline, 'the predictor never subscribed'
+            time.sleep(0.1)
+        time.sleep(1.0)
+        robot.odometry(frame='odom')                     # wrong frame: rejected
+        goal_pose = StampedPose(0, 'world', np.array([goal[0], goal[1], 0.0]), 0.0)
+        published = []
+        t0 = time.monotonic()
+        for i in range(frames):
+            if i % 10 == 0:
+                robot.goal_pub.publish(pose_to_pose_stamped(PoseStamped, goal_pose))
+            stamp = OFFSET_NS + int(recording.stamps_ns[i])
+            robot.follow(stamp)
+            robot.odometry()
+            robot.states_pub.publish(array_to_joint_state(JointState, stamp, recording.states[i]))
+            published.append(stamp)
+            time.sleep(max(0.0, t0 + (i + 1) / 30 - time.monotonic()))
+        time.sleep(1.5)
+    finally:
+        executor.shutdown()
+        node.terminate()
+        try:
+            node.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            node.kill()
+        robot.destroy_node()
+        context.try_shutdown()
+    from rclpy.serialization import deserialize_message
+    robot.trajectories = [(t, deserialize_message(m, JointTrajectory)) for t, m in robot.raw_trajectories]
+    robot.diagnostics = [(t, deserialize_message(m, DiagnosticArray)) for t, m in robot.raw_diagnostics]
+    return robot, truth[:frames], np.array(published), start, goal
+
+
+def test_plans_are_paths_in_the_fixed_frame_stamped_per_step(crossing_run):
+    robot, _, published, _, _ = crossing_run
+    plans = [m for _, m in robot.plans]
+    assert len(plans) > 10
+    for msg in plans:
+        frame, stamps, positions, yaws = path_to_arrays(msg)
+        assert frame == 'world' and len(stamps) == 61
+        header = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        assert header == stamps[0] and header in set(published.tolist())
+        np.testing.assert_allclose(np.diff(stamps), FRAME_NS, atol=1)
+        assert np.all(np.isfinite(positions)) and np.all(np.isfinite(yaws))
+    # plans at >= 5 Hz while the person and the robot are there
+    times = np.array([t for t, _ in robot.plans])
+    assert (len(times) - 1) / (times[-1] - times[0]) >= 5.0
+
+
+def test_robot_yields_and_gets_closer_to_its_goal(crossing_run):
+    robot, truth, _, start, goal = crossing_run
+    executed = np.array(robot.executed)
+    gaps = np.linalg.norm(truth[:, :, :2] - executed[:, None, :2], axis=-1).min(axis=1)
+    assert gaps.min() > RADIUS + SAFETY
+    assert np.linalg.norm(executed[-1, :2] - goal) < 0.5 * np.linalg.norm(start - goal)
+
+
+def test_predictions_answer_most_frames_and_wrong_frames_are_counted(crossing_run):
+    robot, _, published, _, _ = crossing_run
+    answered = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in robot.trajectories}
+    after_first_second = published[30:]
+    # On this 2-core machine the harness (publishing, following the plan and
+    # decoding every message in Python) shares the CPU with the node; the
+    # probe figures without that load are in the README.
+    assert len(answered & set(after_first_second.tolist())) >= 0.6 * len(after_first_second)
+    plan_status = [s for _, d in robot.diagnostics for s in d.status
+                   if s.name == 'hmp_predictor: robot plan']
+    assert plan_status
+    values = {kv.key: kv.value for kv in plan_status[-1].values}
+    assert int(values['rejected_odom']) >= 1 and values['stopped'] == 'false'
