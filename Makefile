@@ -23,8 +23,15 @@ test: venv
 	    RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
 	    $(PY) -m pytest $(PYTEST_ARGS) test
 
+# The main job: a shipped test-split walk replayed through both nodes with a
+# simulated robot in the loop, then the closed-loop crossing on every shipped
+# walk (scripts/demo.py). ROS traffic stays on this machine.
 demo: venv
-	$(VENV)/bin/hmp evaluate --experiment forecast --data bags/sample_synth.mcap --split all --out out/demo
+	domain=$$(( $$$$ % 100 + 1 )); \
+	env -u ROS_STATIC_PEERS -u ROS_LOCALHOST_ONLY \
+	    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$$domain \
+	    RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
+	    $(PY) scripts/demo.py --out out/demo
 
 clean:
 	rm -rf $(VENV) build install log out .pytest_cache *.egg-info

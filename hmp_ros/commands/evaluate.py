@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..cli import CommandError
 
-EXPERIMENTS = ('forecast', 'reaching', 'obstacle', 'crossing')
+EXPERIMENTS = ('forecast', 'reaching', 'obstacle', 'crossing', 'closed_loop')
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -46,6 +46,28 @@ def _checkpoint(args) -> Path | None:
     return default_model_path()
 
 
+def _closed_loop(args, motions, checkpoint) -> int:
+    import json
+
+    from ..evaluation.closed_loop import format_closed_loop, run_experiment
+    from ..evaluation.experiments import _default_config
+    from ..optim.config import OptimizationConfig
+
+    if checkpoint is None:
+        raise CommandError('the closed_loop experiment needs a network: pass --model CKPT')
+    config = OptimizationConfig.from_yaml(args.config) if args.config else _default_config()
+    report = run_experiment(motions, checkpoint, config, max_windows=args.max_windows,
+                            out_dir=args.out)
+    report['split'] = args.split
+    report['model'] = str(checkpoint)
+    print(format_closed_loop(report))
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / 'report.json'
+    path.write_text(json.dumps(report, indent=2) + '\n')
+    print(f'wrote {path}', file=sys.stderr)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from ..dataset import DataError, load_motions
     from ..evaluation.report import format_table, write_report
@@ -63,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     print(f'{args.experiment}: {len(motions)} files ({args.split} split)'
           + (f', model {checkpoint}' if checkpoint else ', no model'), file=sys.stderr)
     try:
+        if args.experiment == 'closed_loop':
+            return _closed_loop(args, motions, checkpoint)
         if args.experiment == 'forecast':
             from ..evaluation.forecast import run_forecast
             from ..evaluation.methods import forecasters

@@ -117,3 +117,111 @@ def closed_loop_metrics(positions: np.ndarray, truth: np.ndarray, planner: Joint
         'safety_distance': safety,
         'robot_radius': planner.radius,
     }
+
+
+def run_experiment(motions, checkpoint, config, plan_rate_hz: float = 10.0,
+                   horizon: int = 60, budget: float = 0.08, max_windows: Optional[int] = None,
+                   out_dir=None) -> Dict[str, Any]:
+    """``hmp evaluate --experiment closed_loop``: every walking clip (at most
+    ``max_windows``) played through the predictor and planner; a report dict
+    and, with ``out_dir``, a top-view picture of the first clips."""
+    import time
+
+    from ..resources import config_path
+    from ..robot.model import RobotModel
+
+    walks = [m for m in motions if m.content in ('walk', 'walk-turn-left', 'walk-turn-right')]
+    if max_windows is not None:
+        walks = walks[:max_windows]
+    if not walks:
+        raise ValueError('closed_loop needs walking clips (walk, walk-turn-left/right)')
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    clips, runs = [], []
+    started = time.perf_counter()
+    for motion in walks:
+        online = OnlinePredictor.from_checkpoint(checkpoint, human=motion.model, config=config)
+        planner = JointPlanner(online, robot, config, horizon=horizon)
+        stamps = np.round(np.arange(len(motion)) * NS_PER_S / motion.rate).astype(np.int64)
+        try:
+            run = run_closed_loop(stamps, motion.states, motion.model, planner, plan_rate_hz,
+                                  budget=budget)
+        except ValueError as err:   # too short a clip
+            clips.append({'file': motion.name, 'skipped': str(err)})
+            continue
+        runs.append((motion.name, run))
+        clips.append({'file': motion.name, **run.metrics})
+    scored = [c for c in clips if 'skipped' not in c]
+    cycles = [p.solve_time + p.predict_time for _, r in runs for p in r.plans]
+    summary = {
+        'clips': len(scored),
+        'collisions': int(sum(c['collision'] for c in scored)),
+        'min_distance': float(min(c['min_distance'] for c in scored)) if scored else None,
+        'closer_to_goal': int(sum(c['final_distance_to_goal'] < c['start_distance_to_goal']
+                                  for c in scored)),
+        'reached_goal': int(sum(c['time_to_goal_s'] is not None for c in scored)),
+        'stops': int(sum(c['stops'] for c in scored)),
+        'cycle_ms': {k: float(np.percentile(np.array(cycles) * 1e3, q)) if cycles else None
+                     for k, q in (('p50', 50), ('p95', 95), ('max', 100))},
+    }
+    report = {'experiment': 'closed_loop', 'files': [m.name for m in walks],
+              'n_windows': len(scored), 'plan_rate_hz': plan_rate_hz, 'plan_horizon': horizon,
+              'budget_s': budget, 'summary': summary, 'clips': clips,
+              'wall_time_s': time.perf_counter() - started}
+    if out_dir is not None and runs:
+        plot_closed_loop(runs[:4], out_dir)
+    return report
+
+
+def format_closed_loop(report: Dict[str, Any]) -> str:
+    rows = [f"{'clip':<36} {'collide':>7} {'min d [m]':>9} {'goal d0':>7} {'goal d':>7} "
+            f"{'t goal [s]':>10} {'p95 [ms]':>8}"]
+    for c in report['clips']:
+        if 'skipped' in c:
+            rows.append(f"{c['file']:<36} skipped: {c['skipped']}")
+            continue
+        t = '-' if c['time_to_goal_s'] is None else f"{c['time_to_goal_s']:.1f}"
+        rows.append(f"{c['file']:<36} {str(c['collision']):>7} {c['min_distance']:>9.3f} "
+                    f"{c['start_distance_to_goal']:>7.2f} {c['final_distance_to_goal']:>7.2f} "
+                    f"{t:>10} {c['cycle_ms']['p95']:>8.1f}")
+    s = report['summary']
+    rows.append(f"all {s['clips']} clips: {s['collisions']} with a collision, min distance "
+                f"{s['min_distance']:.3f} m, {s['closer_to_goal']} closer to the goal, "
+                f"{s['stops']} stopping plans, cycle p50 {s['cycle_ms']['p50']:.1f} ms, "
+                f"p95 {s['cycle_ms']['p95']:.1f} ms")
+    return '\n'.join(rows)
+
+
+def plot_closed_loop(runs, out_dir) -> None:
+    """Top views: the person's true path, predicted paths at a few cycles, the
+    robot's planned paths at those cycles and its executed path."""
+    from pathlib import Path
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    pelvis = KEY_POINT_INDEX['pelvis']
+    fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 5), squeeze=False)
+    for ax, (name, run) in zip(axes[0], runs):
+        truth = run.truth_points[:, pelvis]
+        ax.plot(truth[:, 0], truth[:, 1], 'k-', lw=2, label='person (true)')
+        picks = run.plans[::max(1, len(run.plans) // 4)][:4]
+        for k, plan in enumerate(picks):
+            hp = plan.human.key_points[:, pelvis]
+            ax.plot(hp[:, 0], hp[:, 1], '--', color='tab:orange', lw=1,
+                    label='person (predicted)' if k == 0 else None)
+            ax.plot(plan.positions[:, 0], plan.positions[:, 1], ':', color='tab:blue', lw=1,
+                    label='robot (planned)' if k == 0 else None)
+        ax.plot(run.robot_positions[:, 0], run.robot_positions[:, 1], '-', color='tab:blue', lw=2,
+                label='robot (executed)')
+        ax.plot(*run.start, 'bo')
+        ax.plot(*run.goal, 'b*', ms=12, label='robot goal')
+        ax.set_aspect('equal')
+        ax.set_title(name, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc='best')
+    fig.tight_layout()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / 'closed_loop_top_view.png', dpi=110)
+    plt.close(fig)

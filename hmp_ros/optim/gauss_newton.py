@@ -518,16 +518,8 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
         status, reason = 'fallback', str(err)
 
     if status == 'fallback' or best_v is None:
-        values = {k: t.detach().clone() for k, t in fallback.items()}
-        with torch.no_grad():
-            try:
-                ev = _detached(problem.evaluate(values))
-                cost_final = float(ev.total)
-            except (RuntimeError, ValueError):
-                ev, cost_final = Evaluation(torch.tensor(math.nan)), math.nan
-        return SolveResult('fallback', iterations, evaluations, time.perf_counter() - start,
-                           cost_initial, cost_final, True, reason or 'no evaluation', values,
-                           _terms(ev), ev.aux)
+        return _fallback_result(problem, fallback, iterations, evaluations, start, cost_initial,
+                                reason or 'no evaluation')
     zz, xx = layout.split(best_v)
     values = {k: t.detach().clone() for k, t in layout.variables(zz, xx, dtype).items()}
     return SolveResult(status, iterations, evaluations, time.perf_counter() - start, cost_initial,
