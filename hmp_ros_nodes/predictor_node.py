@@ -95,6 +95,8 @@ PLAN_MARKERS_TOPIC = '/robot/plan_markers'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 # Share of a planning cycle the joint solve may use.
 PLAN_SHARE = 0.8
+# Messages of one subscription taken per cycle at most (see PredictorNode._drain).
+DRAIN_MOST = 500
 KEY_POINTS_NS = 'hmp_predicted_key_points'
 LOG_THROTTLE_S = 5.0
 # Share of a prediction cycle the solver may use when the config sets no wall time.
@@ -292,8 +294,9 @@ class PredictorNode(Node):
         skeleton_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                                   durability=qos_profile_sensor_data.durability,
                                   history=qos_profile_sensor_data.history)
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state,
-                                 skeleton_qos, callback_group=inputs)
+        self._states_sub = self.create_subscription(
+            JointState, JOINT_STATES_TOPIC, self._on_joint_state, skeleton_qos,
+            callback_group=inputs)
         self.create_subscription(
             String, ROBOT_DESCRIPTION_TOPIC, self._on_description,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -301,8 +304,8 @@ class PredictorNode(Node):
         self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10, callback_group=inputs)
         self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10,
                                  callback_group=inputs)
-        self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom, skeleton_qos,
-                                 callback_group=inputs)
+        self._odom_sub = self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom,
+                                                  skeleton_qos, callback_group=inputs)
         self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC, self._on_robot_goal, 10,
                                  callback_group=inputs)
         self._trajectory_pub = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
@@ -457,8 +460,27 @@ class PredictorNode(Node):
             self.get_logger().warning('obstacle markers skipped: ' + '; '.join(self._scene.skipped),
                                       throttle_duration_sec=LOG_THROTTLE_S)
 
+    def _drain(self) -> None:
+        """Take every skeleton and odometry message waiting in the middleware.
+
+        The executor hands over one message per wait; at 30 Hz input and
+        tens of milliseconds per cycle its overhead builds a backlog of
+        seconds. Draining here gives each cycle the newest data, loses nothing
+        and leaves nothing queued."""
+        for sub, callback in ((self._states_sub, self._on_joint_state),
+                              (self._odom_sub, self._on_odom)):
+            with sub.handle:
+                for _ in range(DRAIN_MOST):
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    callback(taken[0])
+
     def _on_timer(self) -> None:
         self._use_threads()
+        if not self.context.ok():
+            return
+        self._drain()
         now = self.get_clock().now().nanoseconds
         if self._planner is not None and now >= self._next_plan_ns:
             self._next_plan_ns = max(self._next_plan_ns + self._plan_period_ns, now)
