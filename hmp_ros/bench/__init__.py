@@ -308,7 +308,9 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
     paper_predictor = _paper_predictor(predictor)
     paper_predict = cycles.predict_cycles(paper_predictor, walk_clips[:1], 1,
                                           s.paper_predict_cycles, s.person_offset, HORIZON)
-    paper_goal = cycles.goal_cycles(paper_predictor, goal_clips[:1], goal_config,
+    # A few clips, about five warm-started cycles each.
+    paper_clips = goal_clips[:max(1, math.ceil(s.paper_goal_cycles / 5))]
+    paper_goal = cycles.goal_cycles(paper_predictor, paper_clips, goal_config,
                                     s.paper_goal_cycles, HORIZON, label='paper goal')
 
     # -- the report
@@ -338,7 +340,7 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
         'network': '%d x %d' % PAPER_NETWORK[::-1], 'device': 'cpu', 'weights': 'random (seed 0)',
         'predict': percentiles(paper_predict.cycle_ms), 'predict_cycles': len(paper_predict.cycle_ms),
         'goal_solve': paper_solve, 'goal_cycle': percentiles(paper_goal.cycle_ms),
-        'goal_cycles': len(paper_goal.cycle_ms),
+        'goal_cycles': len(paper_goal.cycle_ms), 'goal_clips': paper_goal.clips,
         'goal_solve_iterations_median': median(paper_goal.iterations),
         'goal_error_m_median': median(paper_goal.goal_error),
     }
@@ -475,7 +477,8 @@ def _notes(s: BenchSettings, report, source, goal_clips, competitor_pid) -> List
         f"{lim['floor_ms']:.2f} ms ({lim['dtype']})",
         f"paper_size: a randomly initialised 3 x 1000 network (the shipped model's normalisation) "
         f"on this CPU (no GPU), labelled 'cpu': {report['paper_size']['predict_cycles']} "
-        f"predict cycles, {report['paper_size']['goal_cycles']} goal cycles with the same budget",
+        f"predict cycles, {report['paper_size']['goal_cycles']} goal cycles from "
+        f"{report['paper_size']['goal_clips']} reaching clips with the same budget",
         'targets: the figures of issue 8 (goal p95 <= 33 ms, goal error median <= 3 cm, '
         'cost_ratio <= 1.1, joint p95 <= 100 ms with no collisions, speedup >= 10, loaded p95 '
         '<= 2 x unloaded, 8 people p95 <= 100 ms); see "targets"',
