@@ -436,12 +436,24 @@ class OnlinePredictor:
         """The network's prediction (no optimisation) for each of several end stamps
         of one person, in one batched pass: a cycle that ran late answers every
         frame it missed at the cost of about one prediction."""
+        return self._predict_batch([(person, int(e)) for e in end_stamps_ns], now_ns)
+
+    def predict_people(self, people: Optional[Sequence[str]] = None,
+                       now_ns: Optional[int] = None) -> List[Prediction]:
+        """The network's prediction of every ready person (default: all), at each
+        one's newest stamp, in one batched pass (a step is bound by streaming the
+        weights, so 8 people cost little more than one)."""
+        people = self.people() if people is None else list(people)
+        ends = [(p, self.last_stamp(p)) for p in people if self.ready(p)]
+        return self._predict_batch(ends, now_ns)
+
+    def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
         ends, histories = [], []
-        for end in end_stamps_ns:
+        for person, end in wanted:
             try:
                 histories.append(state_layout.urdf_to_expmap(self.history_at(int(end), person),
                                                              time_axis=0))
-                ends.append(int(end))
+                ends.append((person, int(end)))
             except NotReadyError:   # trimmed from the buffer meanwhile
                 continue
         if not ends:
@@ -456,7 +468,7 @@ class OnlinePredictor:
         urdf = state_layout.expmap_to_urdf(future.numpy())
         steps = np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
         out = []
-        for i, end in enumerate(ends):
+        for i, (person, end) in enumerate(ends):
             age = 0.0 if now_ns is None else (int(now_ns) - end) / NS_PER_S
             out.append(Prediction(person, end + steps, urdf[i], points[i], False, False, 0.0,
                                   predict_time, end, self.rate, age, reason='network (batched)',

@@ -269,3 +269,21 @@ def test_bad_input_is_rejected(network, motion):
         OnlinePredictor(network, max_gap=0.01)
     with pytest.raises(TypeError):
         OnlinePredictor('models/none.safetensors')
+
+
+def test_batched_predictions_equal_single_ones(network, motion):
+    """predict_people / predict_many give each person's own step() prediction."""
+    online = OnlinePredictor(network, horizon=10)
+    for person, offset in (('a', 0), ('b', 20), ('c', 45)):
+        for i in range(offset, offset + 40):
+            online.add(T0 + round(i * FRAME_NS), motion[i], person=person)
+    together = {p.person: p for p in online.predict_people()}
+    assert set(together) == {'a', 'b', 'c'}
+    for person in ('a', 'b', 'c'):
+        alone = online.step(person=person)
+        assert together[person].last_stamp_ns == alone.last_stamp_ns
+        np.testing.assert_allclose(together[person].states_urdf, alone.states_urdf, atol=1e-5)
+    # the two frames before b's newest, answered late, in one pass
+    newest = online.last_stamp('b')
+    late = online.predict_many([newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)], person='b')
+    assert [p.last_stamp_ns for p in late] == [newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)]
