@@ -60,6 +60,11 @@ human_robot:
   # through the base translation only: the person steps aside as a whole).
   # 'full': every key point of the optimised prediction.
   human_points: rigid
+  # The person's share of c_j in the joint solve (the robot's plan always sees
+  # all of it). 0: the robot yields, the person is predicted as the network and
+  # their own goals say. 1: the person is pushed by c_j too (block-coordinate
+  # descent on the whole c_H + c_R + c_j).
+  human_share: 0.0
 
 solver:
   # 'gauss_newton' (Levenberg-Marquardt on the squared residuals, the default:

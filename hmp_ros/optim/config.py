@@ -43,6 +43,7 @@ class HumanRobotConfig:
     planar: bool = True    # distances in x-y only (a mobile base and a walking human)
     buffer: float = 0.15   # m: the margin form acts below safety_distance + buffer
     human_points: str = 'rigid'   # 'rigid' or 'full' (see MotionProblem._human_points_for_joint)
+    human_share: float = 0.0      # the person's share of c_j in the joint solve (0: the robot yields)
 
 
 SOLVER_METHODS = ('gauss_newton', 'lbfgs')
@@ -163,7 +164,10 @@ def _check(cls, name, value, key):
             if not isinstance(value, bool):
                 raise ConfigError(f'{key} must be true or false, got {value!r}')
             return value
-        return _number(value, key, positive=name == 'alpha', nonnegative=True)
+        value = _number(value, key, positive=name == 'alpha', nonnegative=True)
+        if name == 'human_share' and value > 1:
+            raise ConfigError(f'{key} must be in [0, 1], got {value!r}')
+        return value
     if cls is SolverConfig:
         if name == 'delta_channels':
             if value not in DELTA_CHANNELS:

@@ -532,20 +532,23 @@ class _Fallback(Exception):
 
 def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
                   fallback: Mapping[str, torch.Tensor], config: SolverConfig) -> SolveResult:
-    """Joint human-robot problems by block-coordinate descent on the same cost.
+    """Joint human-robot problems by blocks, the robot first.
 
-    Each round first solves the robot's trajectory with the human held at the
+    Each round first solves the robot's trajectory with the person held at the
     current prediction (c_R + c_j: no network pass, Pinocchio Jacobians, cheap
-    and well conditioned), then one human block with the robot held (c_H + c_j,
-    the rollouts). Every block lowers the total cost, so the rounds converge
-    to a stationary point of c_H + c_R + c_j. Robot first is the "the robot
-    yields" rule: the robot clears the person's predicted path, and the human
-    block then finds little of c_j left to act on, so the prediction stays the
-    network's unless the robot cannot get out of the way.
+    and well conditioned), then one block of the person's delta with the robot
+    held: c_H + ``human_share`` x c_j. With ``human_robot.human_share`` = 1
+    this is block-coordinate descent on c_H + c_R + c_j (every block lowers
+    it; the rounds converge to a stationary point). The default, 0, is the
+    rule that the robot yields: the person is predicted as the network and
+    their own goals say, and the robot alone makes the room (measured on the
+    crossing: with share 1 the person, pushed by the robot's term, missed
+    their goal by 0.57 m and the body error at 4 s was 5.8 x the plain one).
     """
     start = time.perf_counter()
     delta = init['delta'].detach().to(problem.dtype)
     x = init['x'].detach().to(problem.dtype)
+    share = problem.config.human_robot.human_share
     evaluations = iterations = 0
     cost_initial = math.nan
     result = None
@@ -589,7 +592,7 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
         if remaining is not None and remaining <= 0:
             status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s reached'
             break
-        if not _human_block_needed(problem, full, delta):
+        if not _human_block_needed(problem, full, delta, share):
             break
         # A human block costs a linearisation (forward and backward pass) and a
         # trial rollout: about HUMAN_BLOCK_PASSES rollouts.
@@ -598,7 +601,7 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
                 and remaining < HUMAN_BLOCK_PASSES * rollout_s:
             status, reason = 'time_budget', 'no time left for a human block'
             break
-        human_block = problem.block(robot_x=x)
+        human_block = problem.block(robot_x=x, human_robot_share=share)
         sub = dataclasses.replace(config, wall_time=remaining)
         human = solve_gauss_newton(human_block, {'delta': delta}, {'delta': delta}, sub)
         iterations += human.iterations
@@ -621,11 +624,13 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
     return result
 
 
-def _human_block_needed(problem: 'MotionProblem', ev: Evaluation, delta: torch.Tensor) -> bool:
+def _human_block_needed(problem: 'MotionProblem', ev: Evaluation, delta: torch.Tensor,
+                        share: float) -> bool:
     """Whether a human block can lower the cost: it acts through c_j (if the robot
-    did not clear the person), the person's goal or obstacles, or a delta to relax."""
+    did not clear the person and the person has a share of it), the person's
+    goal or obstacles, or a delta to relax."""
     w = problem.config.weights
-    if float(ev.terms.get('human_robot', torch.zeros(()))) > 0:
+    if share > 0 and float(ev.terms.get('human_robot', torch.zeros(()))) > 0:
         return True
     if problem._human_goal is not None and w.goal > 0:
         return True

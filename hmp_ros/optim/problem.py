@@ -242,10 +242,12 @@ class MotionProblem:
         return self._rigid_offsets
 
     def block(self, human_states: Optional[torch.Tensor] = None,
-              robot_x: Optional[torch.Tensor] = None) -> 'MotionProblem':
+              robot_x: Optional[torch.Tensor] = None,
+              human_robot_share: float = 1.0) -> 'MotionProblem':
         """This problem with the human held at ``human_states`` (T, 66) and/or the
         robot at ``robot_x`` (T, nq): the blocks of a block-coordinate solve.
-        The costs are this problem's (c_j keeps its reference body)."""
+        The costs are this problem's (c_j keeps its reference body), c_j
+        weighted by ``human_robot_share`` (the person's share of it)."""
         import copy
         if self.human is not None and self.config.human_robot.human_points == 'rigid':
             self._rigid()
@@ -259,6 +261,10 @@ class MotionProblem:
         if robot_x is not None:
             out.optimize_robot = False
             out._fixed_robot = robot_x.detach().to(self.dtype)
+        if human_robot_share != 1.0:
+            out.config = self.config.with_weights(
+                human_robot=self.config.weights.human_robot * human_robot_share)
+            out._w = out.config.weights
         return out
 
     def evaluate(self, variables: Variables, human_states: Optional[torch.Tensor] = None
