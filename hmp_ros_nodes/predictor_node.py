@@ -7,7 +7,9 @@ so reliable and best-effort publishers are both heard), the subject's
 ``/human/robot_description`` (transient local; rebuilds the kinematics),
 ``/human/goal`` and ``/scene/obstacles`` (optional, for the delta
 optimisation), and for the robot ``/odom`` (nav_msgs/Odometry) and
-``/robot/goal`` (geometry_msgs/PoseStamped). Everything must be in
+``/robot/goal`` (geometry_msgs/PoseStamped); for a robot other than the
+planar base (an arm, ``robot_urdf`` and ``robot_frame`` its end effector),
+its state comes from ``/robot/joint_states`` instead of ``/odom``. Everything must be in
 ``fixed_frame``; other frames are rejected with a throttled warning and a
 count in ``/diagnostics``.
 
@@ -88,6 +90,7 @@ KEY_POINTS_TOPIC = '/human/predicted_key_points'
 NETWORK_TOPIC = '/human/network_trajectory'
 HUMAN_PATH_TOPIC = '/human/predicted_path'
 ODOM_TOPIC = '/odom'
+ROBOT_JOINT_STATES_TOPIC = '/robot/joint_states'
 ROBOT_GOAL_TOPIC = '/robot/goal'
 PLAN_PATH_TOPIC = '/robot/planned_path'
 PLAN_TRAJECTORY_TOPIC = '/robot/planned_trajectory'
@@ -304,8 +307,15 @@ class PredictorNode(Node):
         self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10, callback_group=inputs)
         self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10,
                                  callback_group=inputs)
-        self._odom_sub = self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom,
-                                                  skeleton_qos, callback_group=inputs)
+        # The planar base's state comes from odometry, any other robot's (an arm)
+        # from its joint states.
+        if self._planner is None or self._planner.planar:
+            self._odom_sub = self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom,
+                                                      skeleton_qos, callback_group=inputs)
+        else:
+            self._odom_sub = self.create_subscription(
+                JointState, ROBOT_JOINT_STATES_TOPIC, self._on_robot_joint_state, skeleton_qos,
+                callback_group=inputs)
         self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC, self._on_robot_goal, 10,
                                  callback_group=inputs)
         self._trajectory_pub = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
@@ -348,10 +358,6 @@ class PredictorNode(Node):
             planner = JointPlanner(self._online, robot, config, horizon, frame or None, timeout)
         except (ValueError, FileNotFoundError, ImportError) as err:
             raise PredictorNodeError(f'robot {urdf}: {err}') from err
-        if not planner.planar:
-            raise PredictorNodeError(
-                f'robot {robot.name!r}: only the planar base (joints base_x, base_y, base_yaw) '
-                'is planned from /odom so far')
         return planner
 
     def _use_threads(self) -> None:
@@ -436,6 +442,18 @@ class PredictorNode(Node):
         except (ValueError, TypeError, AttributeError) as err:
             self.invalid_robot_messages += 1
             self.get_logger().warning(f'invalid Odometry ignored: {err}',
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _on_robot_joint_state(self, msg: JointState) -> None:
+        try:
+            check_frame(msg.header.frame_id, self.fixed_frame, 'robot JointState')
+            _, q = joint_state_to_array(msg, self._planner.robot.joint_names)
+            self._planner.set_state(self.get_clock().now().nanoseconds, q)
+        except FrameMismatchError as err:
+            self._reject('odom', err)
+        except (ValueError, TypeError, AttributeError) as err:
+            self.invalid_robot_messages += 1
+            self.get_logger().warning(f'invalid robot JointState ignored: {err}',
                                       throttle_duration_sec=LOG_THROTTLE_S)
 
     def _on_robot_goal(self, msg: PoseStamped) -> None:
@@ -593,7 +611,8 @@ class PredictorNode(Node):
         q = np.repeat(state.q[None], steps, axis=0)
         positions = self._planner.robot.positions(q)[:, self._planner.robot.frames.index(
             self._planner.frame)]
-        self._plan_path_pub.publish(poses_to_path(PathMsg, stamps, positions, q[:, 2],
+        yaws = q[:, 2] if self._planner.planar else np.zeros(steps)
+        self._plan_path_pub.publish(poses_to_path(PathMsg, stamps, positions, yaws,
                                                   self.fixed_frame, now_ns))
 
     # ------------------------------------------------------------- messages

@@ -91,3 +91,27 @@ def test_closed_loop_crossing_is_clear_and_gets_closer(recording):
     line = run.start + np.linspace(0, 1, 50)[:, None] * (run.goal - run.start)
     gaps = np.linalg.norm(run.truth_points[:, :, None, :2] - line[None, None], axis=-1)
     assert gaps.min() < 0.1
+
+
+def test_an_arm_plans_its_end_effector_towards_the_goal(recording):
+    human = HumanModel.from_urdf_string(recording.urdf)
+    online = OnlinePredictor.from_checkpoint(MODEL, human=human)
+    arm = RobotModel.from_urdf(config_path('robot_arm.urdf'), ['ee'])
+    # An arm beside the person: 3-D distances between the person and the hand.
+    config = OptimizationConfig.default()
+    config = config.replace(human_robot=config.human_robot.__class__(
+        **{**config.human_robot.__dict__, 'planar': False}))
+    planner = JointPlanner(online, arm, config, horizon=30, frame='ee')
+    assert not planner.planar
+    with pytest.raises(ValueError, match='not the planar base'):
+        planner.configuration_from_pose([0, 0], 0.0)
+    now = feed(planner, recording, 40)
+    q0 = np.zeros(arm.nq)
+    planner.set_state(now, q0)
+    goal = arm.positions(q0)[0] + np.array([0.25, 0.2, -0.3])   # within the arm's reach
+    planner.set_goal(goal)
+    plan = planner.plan(now)
+    assert plan.q.shape == (31, arm.nq) and not plan.stopped
+    start_error = np.linalg.norm(arm.positions(q0)[0] - goal)
+    assert plan.goal_error < 0.25 * start_error
+    np.testing.assert_allclose(plan.positions[-1], arm.positions(plan.q[-1])[0])

@@ -179,3 +179,60 @@ def test_predictions_answer_most_frames_and_wrong_frames_are_counted(crossing_ru
     assert plan_status
     values = {kv.key: kv.value for kv in plan_status[-1].values}
     assert int(values['rejected_odom']) >= 1 and values['stopped'] == 'false'
+
+
+def test_an_arm_gets_a_joint_trajectory_for_its_end_effector(context_arm):
+    """robot_urdf an arm: state from /robot/joint_states, plan as its joint trajectory."""
+    node, harness, executor = context_arm
+    recording = read_human_bag(shipped_walking_bags()[1])
+    names = list(node.planner.robot.joint_names)
+    goal = node.planner.robot.positions(np.zeros(len(names)))[0] + np.array([0.25, 0.2, -0.3])
+    goal_pose = StampedPose(0, 'world', goal, 0.0)
+    for i in range(45):
+        stamp = OFFSET_NS + int(recording.stamps_ns[i])
+        harness.states_pub.publish(array_to_joint_state(JointState, stamp, recording.states[i]))
+        harness.arm_pub.publish(array_to_joint_state(JointState, stamp, np.zeros(len(names)),
+                                                     names=names))
+        harness.goal_pub.publish(pose_to_pose_stamped(PoseStamped, goal_pose))
+        for _ in range(3):
+            executor.spin_once(timeout_sec=0.01)
+    deadline = time.monotonic() + 10
+    while not harness.plans and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert harness.plans, 'no plan for the arm'
+    plan = harness.plans[-1]
+    assert list(plan.joint_names) == names and len(plan.points) == 61
+    q_end = np.array(plan.points[-1].positions)
+    end = node.planner.robot.positions(q_end)[0]
+    assert np.linalg.norm(end - goal) < 0.5 * np.linalg.norm(goal - node.planner.robot.positions(
+        np.zeros(len(names)))[0])
+
+
+@pytest.fixture
+def context_arm():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from hmp_ros.resources import config_path
+    from hmp_ros_nodes.predictor_node import PredictorNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = PredictorNode(context=ctx, parameter_overrides=[
+        Parameter('robot_urdf', value=str(config_path('robot_arm.urdf'))),
+        Parameter('robot_frame', value='ee'), Parameter('rate_hz', value=30.0)])
+    harness = Node('hmp_test_arm', context=ctx)
+    harness.states_pub = harness.create_publisher(JointState, '/human/joint_states', 50)
+    harness.arm_pub = harness.create_publisher(JointState, '/robot/joint_states', 50)
+    harness.goal_pub = harness.create_publisher(PoseStamped, '/robot/goal', 10)
+    harness.plans = []
+    harness.create_subscription(JointTrajectory, '/robot/planned_trajectory',
+                                harness.plans.append, 10)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(harness)
+    yield node, harness, executor
+    executor.shutdown()
+    node.destroy_node()
+    harness.destroy_node()
+    ctx.try_shutdown()
