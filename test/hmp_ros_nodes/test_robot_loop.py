@@ -236,3 +236,67 @@ def context_arm():
     node.destroy_node()
     harness.destroy_node()
     ctx.try_shutdown()
+
+
+def test_a_failed_solve_publishes_a_stopping_plan(tmp_path):
+    """The solve's guard trips (the robot starts inside an obstacle whose potential
+    overflows): the node publishes a plan that holds the robot where it is."""
+    import rclpy
+    import yaml
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import MarkerArray
+
+    from hmp_ros.resources import config_path
+    from hmp_ros.scene.primitives import Scene, Sphere
+    from hmp_ros_nodes.predictor_node import PredictorNode
+    from msg_adapters.markers import markers_from_scene
+
+    settings = yaml.safe_load(config_path('optimization.yaml').read_text())
+    settings['alpha'] = 2000.0
+    (tmp_path / 'opt.yaml').write_text(yaml.safe_dump(settings))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = PredictorNode(context=ctx, parameter_overrides=[
+        Parameter('config', value=str(tmp_path / 'opt.yaml')), Parameter('rate_hz', value=30.0)])
+    harness = Node('hmp_test_stop', context=ctx)
+    states_pub = harness.create_publisher(JointState, '/human/joint_states', 50)
+    odom_pub = harness.create_publisher(Odometry, '/odom', 10)
+    goal_pub = harness.create_publisher(PoseStamped, '/robot/goal', 10)
+    obstacles_pub = harness.create_publisher(MarkerArray, '/scene/obstacles', 10)
+    plans, diagnostics = [], []
+    harness.create_subscription(Path, '/robot/planned_path', plans.append, 10)
+    harness.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 50)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(harness)
+    try:
+        recording = read_human_bag(shipped_walking_bags()[2])
+        robot_xy = np.array([0.5, 1.5])
+        obstacles_pub.publish(markers_from_scene(
+            Scene([Sphere([*robot_xy, 0.6], 1.0, name='ball')], frame_id='world'), MarkerArray))
+        for i in range(45):
+            stamp = OFFSET_NS + int(recording.stamps_ns[i])
+            states_pub.publish(array_to_joint_state(JointState, stamp, recording.states[i]))
+            now = harness.get_clock().now().nanoseconds
+            odom_pub.publish(pose_to_odometry(Odometry, StampedPose(
+                now, 'world', np.array([*robot_xy, 0.0]), 0.0)))
+            goal_pub.publish(pose_to_pose_stamped(PoseStamped, StampedPose(
+                0, 'world', np.array([4.0, 1.5, 0.0]), 0.0)))
+            for _ in range(3):
+                executor.spin_once(timeout_sec=0.01)
+        deadline = time.monotonic() + 10
+        while not plans and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        harness.destroy_node()
+        ctx.try_shutdown()
+    assert plans, 'no plan published'
+    _, _, positions, _ = path_to_arrays(plans[-1])
+    np.testing.assert_allclose(positions[:, :2], np.repeat(robot_xy[None], len(positions), 0),
+                               atol=1e-9)
+    plan_status = [s for d in diagnostics for s in d.status if s.name == 'hmp_predictor: robot plan']
+    values = {kv.key: kv.value for kv in plan_status[-1].values}
+    assert values['stopped'] == 'true' and int(values['stops']) >= 1
+    assert plan_status[-1].message.startswith('stopping')
