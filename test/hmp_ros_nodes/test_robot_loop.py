@@ -284,8 +284,15 @@ def test_a_failed_solve_publishes_a_stopping_plan(tmp_path):
                 0, 'world', np.array([4.0, 1.5, 0.0]), 0.0)))
             for _ in range(3):
                 executor.spin_once(timeout_sec=0.01)
+        def plan_statuses():
+            return [{kv.key: kv.value for kv in s.values} | {'message': s.message}
+                    for d in diagnostics for s in d.status
+                    if s.name == 'hmp_predictor: robot plan']
+
         deadline = time.monotonic() + 10
-        while not plans and time.monotonic() < deadline:
+        # the plan, and the diagnostics published with it (they may arrive later)
+        while time.monotonic() < deadline and not (
+                plans and any('stopped' in v for v in plan_statuses())):
             executor.spin_once(timeout_sec=0.05)
     finally:
         executor.shutdown()
@@ -296,7 +303,6 @@ def test_a_failed_solve_publishes_a_stopping_plan(tmp_path):
     _, _, positions, _ = path_to_arrays(plans[-1])
     np.testing.assert_allclose(positions[:, :2], np.repeat(robot_xy[None], len(positions), 0),
                                atol=1e-9)
-    plan_status = [s for d in diagnostics for s in d.status if s.name == 'hmp_predictor: robot plan']
-    values = {kv.key: kv.value for kv in plan_status[-1].values}
+    values = [v for v in plan_statuses() if 'stopped' in v][-1]
     assert values['stopped'] == 'true' and int(values['stops']) >= 1
-    assert plan_status[-1].message.startswith('stopping')
+    assert values['message'].startswith('stopping')
