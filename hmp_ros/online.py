@@ -447,6 +447,21 @@ class OnlinePredictor:
         ends = [(p, self.last_stamp(p)) for p in people if self.ready(p)]
         return self._predict_batch(ends, now_ns)
 
+    def _late_delta(self, person: str, end: int, horizon: int) -> Optional[np.ndarray]:
+        """The last solved delta of ``person`` shifted to a later end stamp (None
+        without one): a frame answered late keeps the correction of the newest
+        solve instead of dropping back to the plain network."""
+        with self._lock:
+            track = self._tracks.get(person)
+            if (not self.optimise or track is None or not track.warm.available
+                    or track.warm_stamp is None or end < track.warm_stamp):
+                return None
+            warm = WarmStart(max(0, int(round((end - track.warm_stamp) / self.frame_ns))))
+            warm.update(track.warm._previous)
+        init = warm.initial(horizon)
+        return None if init is None or 'delta' not in init else \
+            init['delta'].detach().cpu().double().numpy()
+
     def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
         ends, histories = [], []
         for person, end in wanted:
@@ -460,19 +475,38 @@ class OnlinePredictor:
             return []
         histories = np.stack(histories)
         horizon = self.horizon
+        deltas = [self._late_delta(person, end, horizon) for person, end in ends]
         start = time.perf_counter()
-        future = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
+        if any(d is not None for d in deltas):
+            delta = torch.as_tensor(np.stack([np.zeros((horizon, STATE_DIM)) if d is None else d
+                                              for d in deltas]))
+            with torch.no_grad():
+                future = self.predictor.predict(histories, horizon, delta)
+        else:
+            future = self.predictor.predict(histories, horizon)
+        future = future.detach().cpu().to(torch.float64)
+        network = None
+        if any(d is not None for d in deltas):
+            network = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
         with torch.no_grad():
             points = self.human.torch_key_points(future, 'expmap').numpy()
         urdf = state_layout.expmap_to_urdf(future.numpy())
+        network_urdf = urdf if network is None else state_layout.expmap_to_urdf(network.numpy())
         steps = np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
         out = []
         for i, (person, end) in enumerate(ends):
             age = 0.0 if now_ns is None else (int(now_ns) - end) / NS_PER_S
+            reason = 'network (batched)' if deltas[i] is None else \
+                'the newest solve\'s delta, shifted (batched, not re-solved)'
+            goal_error = None
+            goal = self.goal(person)
+            if goal is not None and deltas[i] is not None:
+                goal_error = float(np.linalg.norm(
+                    points[i, -1, self.goal_key_index(person), :goal.size] - goal))
             out.append(Prediction(person, end + steps, urdf[i], points[i], False, False, 0.0,
-                                  predict_time, end, self.rate, age, reason='network (batched)',
-                                  network_states_urdf=urdf[i]))
+                                  predict_time, end, self.rate, age, reason=reason,
+                                  network_states_urdf=network_urdf[i], goal_error=goal_error))
         return out
 
     def _not_ready_message(self, person: str) -> str:

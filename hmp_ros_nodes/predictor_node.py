@@ -304,7 +304,8 @@ class PredictorNode(Node):
             String, ROBOT_DESCRIPTION_TOPIC, self._on_description,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL), callback_group=inputs)
-        self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10, callback_group=inputs)
+        self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10,
+                                                  callback_group=inputs)
         self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10,
                                  callback_group=inputs)
         # The planar base's state comes from odometry, any other robot's (an arm)
@@ -316,8 +317,9 @@ class PredictorNode(Node):
             self._odom_sub = self.create_subscription(
                 JointState, ROBOT_JOINT_STATES_TOPIC, self._on_robot_joint_state, skeleton_qos,
                 callback_group=inputs)
-        self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC, self._on_robot_goal, 10,
-                                 callback_group=inputs)
+        self._robot_goal_sub = self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC,
+                                                        self._on_robot_goal, 10,
+                                                        callback_group=inputs)
         self._trajectory_pub = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
         self._network_pub = self.create_publisher(JointTrajectory, NETWORK_TOPIC, 10)
         self._markers_pub = self.create_publisher(MarkerArray, KEY_POINTS_TOPIC, 10)
@@ -479,14 +481,19 @@ class PredictorNode(Node):
                                       throttle_duration_sec=LOG_THROTTLE_S)
 
     def _drain(self) -> None:
-        """Take every skeleton and odometry message waiting in the middleware.
+        """Take every skeleton, odometry and goal message waiting in the middleware.
 
         The executor hands over one message per wait; at 30 Hz input and
         tens of milliseconds per cycle its overhead builds a backlog of
-        seconds. Draining here gives each cycle the newest data, loses nothing
-        and leaves nothing queued."""
+        seconds (and a goal that lags the skeleton by as much). Draining here
+        gives each cycle the newest data, loses nothing and leaves nothing
+        queued."""
+        odom_callback = self._on_odom if self._planner is None or self._planner.planar \
+            else self._on_robot_joint_state
         for sub, callback in ((self._states_sub, self._on_joint_state),
-                              (self._odom_sub, self._on_odom)):
+                              (self._odom_sub, odom_callback),
+                              (self._goal_sub, self._on_goal),
+                              (self._robot_goal_sub, self._on_robot_goal)):
             with sub.handle:
                 for _ in range(DRAIN_MOST):
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
@@ -533,11 +540,12 @@ class PredictorNode(Node):
         self._publish_diagnostics(now, prediction, prediction.reason or 'optimised')
 
     def _publish_prediction(self, prediction: Prediction, full: bool = True) -> None:
-        """The trajectory; with ``full`` also the network's, the key points and the path
-        (frames answered late get the trajectory only: building messages in Python
-        costs milliseconds, and the visualisation only needs the newest)."""
+        """The trajectory and its key points; with ``full`` also the network's and the
+        path (frames answered late get the first two only: building messages in
+        Python costs milliseconds)."""
         self._trajectory_pub.publish(self.trajectory_message(prediction, self.fixed_frame))
         if not full:
+            self._markers_pub.publish(self.key_point_markers(prediction, self.fixed_frame))
             return
         if prediction.optimised and prediction.network_states_urdf is not None:
             self._network_pub.publish(arrays_to_joint_trajectory(
