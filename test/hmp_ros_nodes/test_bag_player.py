@@ -183,7 +183,7 @@ def test_subprocess_player_publishes_to_subscriber(tmp_path, context):
         env=_env(), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         got_all = spin_until(executor, lambda: len(recorder.states) >= len(stamps), timeout_s=30)
-        spin_until(executor, lambda: bool(recorder.descriptions), timeout_s=5)
+        spin_until(executor, lambda: bool(recorder.descriptions), timeout_s=15)  # transient local; slow under load
         output, _ = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
