@@ -764,6 +764,9 @@ def spin(node: Node) -> None:
     executor.add_node(node)
     try:
         executor.spin()
+    except Exception:  # noqa: BLE001 - a cycle cut short by the shutdown (SIGTERM)
+        if node.context.ok():
+            raise
     finally:
         executor.shutdown()
 
