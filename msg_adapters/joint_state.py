@@ -19,6 +19,35 @@ def _quote(names: Sequence[str]) -> str:
     return shown + (f' and {rest} more' if rest > 0 else '')
 
 
+def quote_names(names: Sequence[str]) -> str:
+    """The first names quoted, the rest counted (for error messages)."""
+    return _quote(names)
+
+
+def name_index(msg_names: Sequence[str], wanted: Sequence[str], what: str) -> np.ndarray:
+    """Index into ``msg_names`` of each of the ``wanted`` names (any order).
+
+    Raises ``ValueError`` naming ``what`` (the message type) for duplicate,
+    missing or unexpected names.
+    """
+    msg_names = list(msg_names)
+    if len(set(msg_names)) != len(msg_names):
+        dups = sorted({n for n in msg_names if msg_names.count(n) > 1})
+        raise ValueError(f'{what} has duplicate names: {_quote(dups)}')
+    have, known = set(msg_names), set(wanted)
+    missing = [n for n in wanted if n not in have]
+    extra = [n for n in msg_names if n not in known]
+    if missing or extra:
+        parts = []
+        if missing:
+            parts.append(f'missing {len(missing)}: {_quote(missing)}')
+        if extra:
+            parts.append(f'unexpected {len(extra)}: {_quote(extra)}')
+        raise ValueError(f'{what} names do not match the expected joints: ' + '; '.join(parts))
+    index = {n: i for i, n in enumerate(msg_names)}
+    return np.array([index[n] for n in wanted], dtype=np.int64)
+
+
 def joint_state_to_array(
     msg: Any, names: Sequence[str] = STATE_NAMES
 ) -> Tuple[int, np.ndarray]:
@@ -36,24 +65,9 @@ def joint_state_to_array(
         raise ValueError(
             f'JointState has {len(msg_names)} names but {positions.size} positions'
         )
-    if len(set(msg_names)) != len(msg_names):
-        dups = sorted({n for n in msg_names if msg_names.count(n) > 1})
-        raise ValueError(f'JointState has duplicate names: {_quote(dups)}')
-
     wanted = list(names)
     if msg_names != wanted:
-        have = set(msg_names)
-        missing = [n for n in wanted if n not in have]
-        extra = [n for n in msg_names if n not in set(wanted)]
-        if missing or extra:
-            parts = []
-            if missing:
-                parts.append(f'missing {len(missing)}: {_quote(missing)}')
-            if extra:
-                parts.append(f'unexpected {len(extra)}: {_quote(extra)}')
-            raise ValueError('JointState names do not match the human state: ' + '; '.join(parts))
-        index = {n: i for i, n in enumerate(msg_names)}
-        positions = positions[[index[n] for n in wanted]]
+        positions = positions[name_index(msg_names, wanted, 'JointState')]
 
     bad = ~np.isfinite(positions)
     if bad.any():

@@ -16,19 +16,13 @@ import numpy as np
 
 from hmp_ros.skeleton import STATE_NAMES
 from msg_adapters.construct import make_message
+from msg_adapters.joint_state import name_index, quote_names
 from msg_adapters.path import sequence_element_class
 from msg_adapters.time import NS_PER_S, ns_to_stamp_fields, stamp_to_ns
 
-_MAX_LISTED = 8
 # builtin_interfaces/msg/Duration: int32 sec, uint32 nanosec.
 _SEC_MIN = -(2**31)
 _SEC_MAX = 2**31 - 1
-
-
-def _quote(names: Sequence[str]) -> str:
-    shown = ', '.join(repr(n) for n in names[:_MAX_LISTED])
-    rest = len(names) - _MAX_LISTED
-    return shown + (f' and {rest} more' if rest > 0 else '')
 
 
 def duration_to_ns(duration: Any) -> int:
@@ -49,26 +43,6 @@ def ns_to_duration_fields(ns: int) -> dict:
     return {'sec': sec, 'nanosec': nanosec}
 
 
-def _reorder(msg_names: Sequence[str], wanted: Sequence[str]) -> np.ndarray:
-    """Column index into the message for each wanted name."""
-    if len(set(msg_names)) != len(msg_names):
-        dups = sorted({n for n in msg_names if list(msg_names).count(n) > 1})
-        raise ValueError(f'JointTrajectory has duplicate joint names: {_quote(dups)}')
-    have = set(msg_names)
-    missing = [n for n in wanted if n not in have]
-    extra = [n for n in msg_names if n not in set(wanted)]
-    if missing or extra:
-        parts = []
-        if missing:
-            parts.append(f'missing {len(missing)}: {_quote(missing)}')
-        if extra:
-            parts.append(f'unexpected {len(extra)}: {_quote(extra)}')
-        raise ValueError('JointTrajectory joint names do not match the human state: '
-                         + '; '.join(parts))
-    index = {n: i for i, n in enumerate(msg_names)}
-    return np.array([index[n] for n in wanted], dtype=np.int64)
-
-
 def joint_trajectory_to_arrays(
     msg: Any, names: Sequence[str] = STATE_NAMES
 ) -> Tuple[int, np.ndarray, np.ndarray]:
@@ -84,7 +58,8 @@ def joint_trajectory_to_arrays(
     points = list(msg.points)
     if not points:
         raise ValueError('empty JointTrajectory: no points')
-    columns = None if msg_names == list(names) else _reorder(msg_names, names)
+    columns = None if msg_names == list(names) else \
+        name_index(msg_names, names, 'JointTrajectory')
     rows = np.empty((len(points), len(names)), dtype=np.float64)
     times = np.empty(len(points), dtype=np.int64)
     for k, point in enumerate(points):
@@ -95,7 +70,7 @@ def joint_trajectory_to_arrays(
         if not np.isfinite(values).all():
             bad = [msg_names[i] for i in np.flatnonzero(~np.isfinite(values))]
             raise ValueError(f'JointTrajectory point {k} has non-finite positions for '
-                             f'{_quote(bad)}')
+                             f'{quote_names(bad)}')
         rows[k] = values if columns is None else values[columns]
         times[k] = duration_to_ns(point.time_from_start)
     if times[0] < 0:
