@@ -39,6 +39,7 @@ never dies of a bad input message.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import threading
@@ -47,7 +48,6 @@ from typing import List, Optional
 
 import numpy as np
 
-import rclpy
 import torch
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -55,7 +55,6 @@ from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -289,7 +288,6 @@ class PredictorNode(Node):
         self._plan_status = 'no plan yet'
         self._scene = MarkerScene(frame_id=self.fixed_frame)
 
-        inputs = MutuallyExclusiveCallbackGroup()
         # Best effort (as sensor data): hears best-effort trackers and reliable
         # publishers alike. The queue is deep enough for a second of frames at
         # 100 Hz, so that frames arriving during a long cycle are buffered (cheap)
@@ -297,29 +295,26 @@ class PredictorNode(Node):
         skeleton_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                                   durability=qos_profile_sensor_data.durability,
                                   history=qos_profile_sensor_data.history)
-        self._states_sub = self.create_subscription(
-            JointState, JOINT_STATES_TOPIC, self._on_joint_state, skeleton_qos,
-            callback_group=inputs)
+        states_sub = self.create_subscription(
+            JointState, JOINT_STATES_TOPIC, self._on_joint_state, skeleton_qos)
         self.create_subscription(
             String, ROBOT_DESCRIPTION_TOPIC, self._on_description,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL), callback_group=inputs)
-        self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10,
-                                                  callback_group=inputs)
-        self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10,
-                                 callback_group=inputs)
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, 10)
+        self.create_subscription(MarkerArray, OBSTACLES_TOPIC, self._on_obstacles, 10)
         # The planar base's state comes from odometry, any other robot's (an arm)
         # from its joint states.
         if self._planner is None or self._planner.planar:
-            self._odom_sub = self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom,
-                                                      skeleton_qos, callback_group=inputs)
+            robot_state_sub = self.create_subscription(Odometry, ODOM_TOPIC, self._on_odom,
+                                                       skeleton_qos)
         else:
-            self._odom_sub = self.create_subscription(
-                JointState, ROBOT_JOINT_STATES_TOPIC, self._on_robot_joint_state, skeleton_qos,
-                callback_group=inputs)
-        self._robot_goal_sub = self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC,
-                                                        self._on_robot_goal, 10,
-                                                        callback_group=inputs)
+            robot_state_sub = self.create_subscription(
+                JointState, ROBOT_JOINT_STATES_TOPIC, self._on_robot_joint_state, skeleton_qos)
+        robot_goal_sub = self.create_subscription(PoseStamped, ROBOT_GOAL_TOPIC,
+                                                  self._on_robot_goal, 10)
+        # Emptied at the start of every compute cycle (see _drain).
+        self._drained = [states_sub, robot_state_sub, goal_sub, robot_goal_sub]
         self._trajectory_pub = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
         self._network_pub = self.create_publisher(JointTrajectory, NETWORK_TOPIC, 10)
         self._markers_pub = self.create_publisher(MarkerArray, KEY_POINTS_TOPIC, 10)
@@ -488,18 +483,13 @@ class PredictorNode(Node):
         seconds (and a goal that lags the skeleton by as much). Draining here
         gives each cycle the newest data, loses nothing and leaves nothing
         queued."""
-        odom_callback = self._on_odom if self._planner is None or self._planner.planar \
-            else self._on_robot_joint_state
-        for sub, callback in ((self._states_sub, self._on_joint_state),
-                              (self._odom_sub, odom_callback),
-                              (self._goal_sub, self._on_goal),
-                              (self._robot_goal_sub, self._on_robot_goal)):
+        for sub in self._drained:
             with sub.handle:
                 for _ in range(DRAIN_MOST):
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
                     if taken is None:
                         break
-                    callback(taken[0])
+                    sub.callback(taken[0])
 
     def _on_timer(self) -> None:
         self._use_threads()
@@ -509,8 +499,28 @@ class PredictorNode(Node):
         now = self.get_clock().now().nanoseconds
         if self._planner is not None and now >= self._next_plan_ns:
             self._next_plan_ns = max(self._next_plan_ns + self._plan_period_ns, now)
-            if self._on_plan_timer():
+            if self._plan_cycle(now):
                 return
+        self._predict_cycle(now)
+
+    def _answer_late_frames(self, now: int) -> None:
+        """Frames that came in since the last answered one, all but the newest,
+        predicted in one batched pass (the newest gets the cycle's full step)."""
+        newest = self._online.last_stamp()
+        missed = [s for s in self._online.pending_stamps(self._last_predicted) if s != newest]
+        for earlier in self._online.predict_many(missed, now_ns=now):
+            self.predictions += 1
+            self._publish_prediction(earlier, full=False)
+
+    def _answered(self, prediction: Prediction, now: int, message: str) -> None:
+        """Publish the cycle's prediction of the newest frame and its diagnostics."""
+        self._last_predicted = prediction.last_stamp_ns
+        self.last_prediction = prediction
+        self.predictions += 1
+        self._publish_prediction(prediction)
+        self._publish_diagnostics(now, prediction, message)
+
+    def _predict_cycle(self, now: int) -> None:
         if not self._online.ready():
             self._publish_diagnostics(now, None, 'waiting for history')
             return
@@ -519,13 +529,7 @@ class PredictorNode(Node):
             self._publish_diagnostics(now, None, 'no new state since the last prediction')
             return
         try:
-            # Frames that came in since the last cycle and were not answered get the
-            # network's prediction in one batched pass; the newest gets the full step.
-            missed = [s for s in self._online.pending_stamps(self._last_predicted)
-                      if s != newest]
-            for earlier in self._online.predict_many(missed, now_ns=now):
-                self.predictions += 1
-                self._publish_prediction(earlier, full=False)
+            self._answer_late_frames(now)
             prediction = self._online.step(now)
         except Exception as err:  # noqa: BLE001 - a cycle may fail, the node must not
             self.errors += 1
@@ -533,11 +537,7 @@ class PredictorNode(Node):
                                     throttle_duration_sec=LOG_THROTTLE_S)
             self._publish_diagnostics(now, None, f'prediction failed: {err}', error=True)
             return
-        self._last_predicted = prediction.last_stamp_ns
-        self.last_prediction = prediction
-        self.predictions += 1
-        self._publish_prediction(prediction)
-        self._publish_diagnostics(now, prediction, prediction.reason or 'optimised')
+        self._answered(prediction, now, prediction.reason or 'optimised')
 
     def _publish_prediction(self, prediction: Prediction, full: bool = True) -> None:
         """The trajectory and its key points; with ``full`` also the network's and the
@@ -557,20 +557,15 @@ class PredictorNode(Node):
             PathMsg, prediction.stamps_ns, states[:, :3], states[:, 5], self.fixed_frame,
             prediction.last_stamp_ns))
 
-    def _on_plan_timer(self) -> bool:
+    def _plan_cycle(self, now: int) -> bool:
         """One planning cycle; True when it took the tick (planned or failed)."""
-        now = self.get_clock().now().nanoseconds
         planner = self._planner
         ready, why = planner.ready(now)
         if not ready:
             self._plan_status = why
             return False
-        missed = [s for s in self._online.pending_stamps(self._last_predicted)
-                  if s != self._online.last_stamp()]
         try:
-            for earlier in self._online.predict_many(missed, now_ns=now):
-                self.predictions += 1
-                self._publish_prediction(earlier, full=False)
+            self._answer_late_frames(now)
             plan = planner.plan(now, PLAN_SHARE / self.plan_rate_hz)
         except PlannerNotReady as err:
             self._plan_status = str(err)
@@ -591,11 +586,7 @@ class PredictorNode(Node):
         human = plan.human
         if human.horizon > self._online.horizon:   # published like every prediction
             human = _first_frames(human, self._online.horizon)
-        self._last_predicted = human.last_stamp_ns
-        self.last_prediction = human
-        self.predictions += 1
-        self._publish_prediction(human)
-        self._publish_diagnostics(now, human, self._plan_status)
+        self._answered(human, now, self._plan_status)
         return True
 
     def publish_plan(self, plan: RobotPlan) -> None:
@@ -740,8 +731,6 @@ class PredictorNode(Node):
 
 
 def _first_frames(prediction: Prediction, frames: int) -> Prediction:
-    import dataclasses
-
     network = prediction.network_states_urdf
     return dataclasses.replace(
         prediction, stamps_ns=prediction.stamps_ns[:frames],
