@@ -50,7 +50,6 @@ def main(argv=None) -> int:
     from visualization_msgs.msg import MarkerArray
 
     from hmp_ros import dataset
-    from hmp_ros.evaluation.experiments import reaching_windows
     from hmp_ros.skeleton import KEY_POINT_INDEX
     from msg_adapters.joint_state import array_to_joint_state
 

@@ -456,9 +456,8 @@ class OnlinePredictor:
             if (not self.optimise or track is None or not track.warm.available
                     or track.warm_stamp is None or end < track.warm_stamp):
                 return None
-            warm = WarmStart(max(0, int(round((end - track.warm_stamp) / self.frame_ns))))
-            warm.update(track.warm._previous)
-        init = warm.initial(horizon)
+            init = track.warm.initial(
+                horizon, shift=max(0, int(round((end - track.warm_stamp) / self.frame_ns))))
         return None if init is None or 'delta' not in init else \
             init['delta'].detach().cpu().double().numpy()
 

@@ -101,7 +101,6 @@ class _Layout:
 
     def __init__(self, problem: 'MotionProblem', basis: Optional[torch.Tensor],
                  channels: Tuple[int, ...]):
-        self.problem = problem
         self.basis = basis
         self.horizon = problem.horizon
         self.channels = tuple(channels)

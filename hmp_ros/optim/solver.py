@@ -228,18 +228,20 @@ class WarmStart:
     def available(self) -> bool:
         return self._previous is not None
 
-    def initial(self, horizon: int, robot_state: Optional[torch.Tensor] = None
-                ) -> Optional[Variables]:
+    def initial(self, horizon: int, robot_state: Optional[torch.Tensor] = None,
+                shift: Optional[int] = None) -> Optional[Variables]:
         """Shifted previous solution for a problem of ``horizon`` steps, or None.
 
         ``robot_state`` (nq,), if given, pads x where the previous plan has no
-        step left (when the shift exceeds its length).
+        step left (when the shift exceeds its length). ``shift`` overrides
+        :attr:`shift` for this call.
         """
         if self._previous is None:
             return None
+        shift = self.shift if shift is None else int(shift)
         out = {}
         for name, prev in self._previous.items():
-            rest = prev[self.shift:self.shift + horizon]
+            rest = prev[shift:shift + horizon]
             missing = horizon - rest.shape[0]
             if missing > 0:
                 if name == 'x':
