@@ -104,3 +104,36 @@ def make_gru():
 @pytest.fixture(scope='session')
 def make_history():
     return walking_history
+
+
+@pytest.fixture(scope='session')
+def walker_crossing(key_points):
+    """A person walking 1.2 m/s along +x for 4 s (a constant-velocity rollout) and a
+    mobile base whose straight line meets them at mid-horizon.
+
+    Returns a dict: roll, s0 (the current state), horizon, base (the
+    unoptimised key points), robot, robot_start (x, y, yaw), robot_goal (x, y),
+    human_goal (the last pelvis x, y).
+    """
+    from hmp_ros.optim.experiments import crossing_robot_task
+    from hmp_ros.optim.rollouts import ConstantVelocityRollout
+    from hmp_ros.resources import config_path
+    from hmp_ros.robot.model import RobotModel
+    from hmp_ros.skeleton import KEY_POINT_INDEX
+
+    pelvis = KEY_POINT_INDEX['pelvis']
+    horizon = 120
+    s0 = np.zeros(66)
+    s0[2] = 0.79
+    s0[5] = np.pi / 2
+    v = np.zeros(66)
+    v[0] = 0.04
+    roll = ConstantVelocityRollout(s0, v)
+    with torch.no_grad():
+        base = key_points(roll(torch.zeros(horizon, 66))).double().numpy()
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    start_xy, goal_xy = crossing_robot_task(base[:, pelvis], horizon, length=3.0)
+    heading = np.arctan2(*(goal_xy - start_xy)[::-1])
+    return {'roll': roll, 's0': s0, 'horizon': horizon, 'base': base, 'robot': robot,
+            'robot_start': np.array([start_xy[0], start_xy[1], heading]),
+            'robot_goal': goal_xy, 'human_goal': base[-1, pelvis, :2]}

@@ -2,19 +2,16 @@
 on real problems: GRU rollouts, the shipped network, the human kinematics,
 the mobile base through Pinocchio."""
 
-import math
-
 import numpy as np
 import pytest
 import torch
 
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.optim import HumanTask, MotionProblem, OptimizationConfig
-from hmp_ros.optim.experiments import crossing_robot_task, optimize_goal_obstacle, plan_crossing
+from hmp_ros.optim.experiments import optimize_goal_obstacle, plan_crossing
 from hmp_ros.optim.gauss_newton import knot_basis
 from hmp_ros.optim.rollouts import ConstantVelocityRollout
 from hmp_ros.resources import config_path
-from hmp_ros.robot.model import RobotModel
 from hmp_ros.scene import Scene, Sphere
 from hmp_ros.skeleton import KEY_POINT_INDEX
 
@@ -121,25 +118,14 @@ def test_non_finite_cost_falls_back(key_points):
     assert torch.equal(result.variables['delta'], torch.zeros(10, 66))
 
 
-def test_crossing_robot_yields_more_than_the_human(key_points):
-    horizon = 120
-    s0 = np.zeros(66)
-    s0[2] = 0.79
-    s0[5] = np.pi / 2
-    v = np.zeros(66)
-    v[0] = 0.04
-    roll = ConstantVelocityRollout(s0, v)
-    with torch.no_grad():
-        base = key_points(roll(torch.zeros(horizon, 66))).double().numpy()
-    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
-    start_xy, goal_xy = crossing_robot_task(base[:, PELVIS], horizon, length=3.0)
-    heading = math.atan2(*(goal_xy - start_xy)[::-1])
+def test_crossing_robot_yields_more_than_the_human(key_points, walker_crossing):
+    c = walker_crossing
     runs = {}
     for name, cfg in (('gn', OptimizationConfig.default()), ('lbfgs', OptimizationConfig.default()
                                                               .with_solver(method='lbfgs'))):
-        runs[name] = plan_crossing(roll, key_points, base[-1, PELVIS, :2], robot,
-                                   np.array([*start_xy, heading]), goal_xy, horizon, cfg,
-                                   current_state=s0)
+        runs[name] = plan_crossing(c['roll'], key_points, c['human_goal'], c['robot'],
+                                   c['robot_start'], c['robot_goal'], c['horizon'], cfg,
+                                   current_state=c['s0'])
     gn = runs['gn']
     assert not gn['collision'] and not gn['result'].fell_back
     assert gn['robot_path_increase'] > gn['human_path_increase']

@@ -10,7 +10,6 @@ from hmp_ros.optim.experiments import (collision_fraction, crossing_metrics, cro
                                        interpolation_baseline,
                                        optimize_goal, optimize_goal_obstacle, path_length,
                                        plan_crossing)
-from hmp_ros.optim.rollouts import ConstantVelocityRollout
 from hmp_ros.resources import config_path
 from hmp_ros.robot import RobotModel
 from hmp_ros.scene import Scene, Sphere
@@ -70,33 +69,14 @@ def test_obstacle_objective_keeps_key_points_out(walking_gru, key_points):
 
 
 @pytest.fixture(scope='module')
-def crossing(key_points_module):
-    """A person walking 1.2 m/s along +x for 4 s and a mobile base on a collision course."""
-    key_points = key_points_module
-    horizon = 120
-    s0 = np.zeros(66)
-    s0[2] = 0.79
-    s0[5] = np.pi / 2
-    v = np.zeros(66)
-    v[0] = 0.04
-    roll = ConstantVelocityRollout(s0, v)
-    base = unoptimised(roll, key_points, horizon, torch.float32).double().numpy()
-    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
-    start_xy, goal_xy = crossing_robot_task(base[:, PELVIS], horizon, length=3.0)
-    heading = np.arctan2(*(goal_xy - start_xy)[::-1])
-    robot_start = np.array([start_xy[0], start_xy[1], heading])
-    human_goal = base[-1, PELVIS, :2]
-    runs = {joint: plan_crossing(roll, key_points, human_goal, robot, robot_start, goal_xy, horizon,
-                                 OptimizationConfig(), joint=joint, current_state=s0)
+def crossing(key_points, walker_crossing):
+    """The walker of ``walker_crossing`` planned with and without the joint objective."""
+    c = walker_crossing
+    runs = {joint: plan_crossing(c['roll'], key_points, c['human_goal'], c['robot'],
+                                 c['robot_start'], c['robot_goal'], c['horizon'],
+                                 OptimizationConfig(), joint=joint, current_state=c['s0'])
             for joint in (False, True)}
-    return runs, robot, robot_start, goal_xy, human_goal
-
-
-@pytest.fixture(scope='module')
-def key_points_module():
-    from hmp_ros.kinematics import HumanModel
-    model = HumanModel.default()
-    return lambda states: model.torch_key_points(states)
+    return runs, c['robot'], c['robot_start'], c['robot_goal'], c['human_goal']
 
 
 def test_crossing_without_joint_objective_collides(crossing):
