@@ -25,7 +25,7 @@ from .kinematics import HumanModel
 from .skeleton import JOINT_NAMES
 
 # Bump when the retargeting changes, so cached conversions are redone.
-CONVERTER_VERSION = 1
+CONVERTER_VERSION = 2
 DEFAULT_RATE = 30.0
 TEST_FRACTION = 0.1
 _BAG_SUFFIXES = ('.mcap', '.db3')
@@ -76,6 +76,12 @@ def content_of(name: str) -> str:
     if 'synth' in name:
         return 'synthetic'
     return 'unknown'
+
+
+def style_of(name: str) -> str:
+    """Capture style from a file name (``dataset-2_<content>_<style>_<id>``), else 'unknown'."""
+    match = _NAME_PATTERN.match(name)
+    return match.group('style') if match else 'unknown'
 
 
 def is_test_file(name: str) -> bool:

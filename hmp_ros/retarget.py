@@ -1,17 +1,34 @@
 """Retarget a BVH capture onto the 66-D state with the subject's own segments.
 
-The capture's local joint frames are not aligned with ours (its bones lie
-along local X), so angles are never copied. Instead each of our joints gets
-the capture joint's *global* orientation times a constant correction ``C``:
+The state is subject-independent: every joint angle is zero at the human
+model's zero pose (standing, arms out to the sides, the default adult's bone
+directions) whoever the subject is, and each segment's rotation is the
+*minimal* one (no twist about the bone) that carries its bone from the zero
+pose onto the capture's. So a person standing still has small joint angles,
+the same for every subject and every capture session, and no joint's
+exponential map comes near π in ordinary motion (a bone would have to point
+opposite to its zero-pose direction).
 
-    G_ours(t) = W @ G_bvh(t) @ C
+Per joint, from the parent's frame down the tree:
+
+* a joint with one child (a bone): the swing that turns the model's zero-pose
+  bone direction onto the capture's bone direction seen from the parent;
+* ``base`` and ``torso`` (three children each): the full frame of the
+  capture's three child points (up = the spine, x = from the right child to
+  the left one), i.e. the capture joint's global orientation times a
+  constant correction ``C`` fixed from the skeleton alone;
+* a leaf (head, wrists, toes: no bone of its own, nothing hangs off it): the
+  capture's own rotation relative to its parent, expressed in the axes of the
+  parent's bone; zero when the leaf is in line with its parent.
+
+Only the capture's joint *positions* enter the bone joints, which is also how
+a camera skeleton (positions only) maps onto the state
+(:func:`state_from_positions`). The subject's segment lengths and the
+relative placement of the hips and shoulders come from the file, so our
+forward kinematics reproduces the capture's joint positions up to rounding
+(and up to any bone stretching in the file).
 
 ``W`` turns the capture world (Y up, centimetres) into ours (Z up, metres).
-``C`` is fixed per joint from the skeleton alone so that, at our zero pose,
-each bone points along the direction of the spec's default adult. Since the
-corrections are constant, the subject's segment offsets follow exactly, and
-our forward kinematics reproduces the capture's joint positions up to
-rounding (and up to any bone stretching in the file).
 """
 
 from __future__ import annotations
@@ -111,6 +128,85 @@ def _corrections(clip: BvhClip, names: Dict[str, str], trans0: np.ndarray
     return corrections
 
 
+def _swing(zero: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) minimal rotations taking unit vector ``zero`` onto unit ``target`` (F, 3)."""
+    axis = np.cross(zero, target)
+    s = np.linalg.norm(axis, axis=-1, keepdims=True)
+    c = target @ zero
+    expmap = axis / np.maximum(s, 1e-12) * np.arctan2(s, c[:, None])
+    opposite = (s[:, 0] < 1e-9) & (c < 0)
+    if opposite.any():  # half a turn about any axis perpendicular to the bone
+        expmap[opposite] = np.pi * _unit(np.cross(zero, [1.0, 0.0, 0.0] if abs(zero[0]) < 0.9
+                                                  else [0.0, 1.0, 0.0]))
+    return rotations.expmap_to_matrix(expmap)
+
+
+def _units(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    if (n < 1e-9).any():
+        raise ValueError('zero-length bone')
+    return v / n
+
+
+def _frames(up: np.ndarray, left: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) frames, columns x (left), y (back), z (up); vectorised :func:`_frame`."""
+    z = _units(up)
+    x = _units(left - (left * z).sum(-1, keepdims=True) * z)
+    return np.stack((x, np.cross(z, x), z), axis=-1)
+
+
+def state_from_positions(model: HumanModel, positions,
+                         leaf_rotations: Optional[Dict[str, np.ndarray]] = None) -> np.ndarray:
+    """URDF states (F, 66) from global joint positions, the subject-independent convention.
+
+    ``positions`` maps every joint of the model (``base`` and the 20 of
+    :data:`hmp_ros.skeleton.JOINTS`) to its (F, 3) positions in our world
+    (metres, Z up), or is one (F, 21, 3) array in that order (as
+    :meth:`HumanModel.joint_positions` returns it). This is all a
+    positions-only tracker (a camera skeleton)
+    gives. Bones get their minimal rotation; ``base`` and ``torso`` the frame
+    of their three child points. Leaves (head, wrists, toes) move no joint,
+    so positions say nothing about them: their local rotations are
+    ``leaf_rotations[joint]`` (F, 3, 3) when given, else zero. Joint positions
+    are reproduced exactly when the segment lengths of ``model`` are the
+    subject's.
+    """
+    if not isinstance(positions, dict):
+        array = np.asarray(positions, dtype=np.float64)
+        if array.ndim != 3 or array.shape[1:] != (len(JOINTS) + 1, 3):
+            raise ValueError(f'positions must be (F, {len(JOINTS) + 1}, 3), got {array.shape}')
+        positions = {j: array[:, i] for i, j in enumerate(['base'] + [j for j, _ in JOINTS])}
+    base_pos = np.asarray(positions['base'], dtype=np.float64)
+    frames = len(base_pos)
+    offsets = {j: np.asarray(o, dtype=np.float64) for j, o in model.offsets.items()}
+    world: Dict[str, np.ndarray] = {}
+    local: Dict[str, np.ndarray] = {}
+    for joint in ['base'] + [j for j, _ in JOINTS]:
+        parent = None if joint == 'base' else dict(JOINTS)[joint] or 'base'
+        parent_rot = np.broadcast_to(np.eye(3), (frames, 3, 3)) if parent is None else world[parent]
+        if joint in _FRAMED:
+            up, left, right = _FRAMED[joint]
+            seen = _frames(positions[up] - positions[joint], positions[left] - positions[right])
+            zero = _frame(offsets[up], offsets[left] - offsets[right])
+            rot = seen @ zero.T
+            local[joint] = np.swapaxes(parent_rot, -1, -2) @ rot
+        elif _CHILDREN.get(joint):
+            (child,) = _CHILDREN[joint]
+            bone = _units(np.asarray(positions[child]) - np.asarray(positions[joint]))
+            local[joint] = _swing(_unit(offsets[child]),
+                                  np.einsum('fji,fj->fi', parent_rot, bone))
+        elif leaf_rotations is not None and joint in leaf_rotations:
+            local[joint] = np.asarray(leaf_rotations[joint], dtype=np.float64)
+        else:
+            local[joint] = np.broadcast_to(np.eye(3), (frames, 3, 3))
+        world[joint] = parent_rot @ local[joint]
+    local_rot = np.stack([local['base']] + [local[j] for j, _ in JOINTS], axis=1)
+    angles = rotations.matrix_to_euler_xyz(local_rot)       # (F, 21, 3)
+    states = np.concatenate((base_pos, angles.reshape(frames, -1)), axis=1)
+    assert states.shape[1] == STATE_DIM
+    return states
+
+
 def retarget(clip: BvhClip, names: Dict[str, str] = BANDAI_NAMCO_MAP,
              unit_scale: float = 0.01, subject: Optional[str] = None) -> Retargeted:
     """Turn a BVH clip into URDF joint values of a subject-specific model."""
@@ -131,24 +227,27 @@ def retarget(clip: BvhClip, names: Dict[str, str] = BANDAI_NAMCO_MAP,
         raise BvhError(f'{clip.path}: cannot map this skeleton: {exc}') from exc
     positions, globals_ = clip.global_transforms()
 
+    # Segments from the file: bones along the default adult's directions with
+    # the subject's lengths; the hips and shoulders placed as captured.
     offsets = {}
     for joint, parent in JOINTS:
         c_parent = corrections[parent or 'base']
         offsets[joint] = unit_scale * (c_parent.T @ trans[0, index[joint]])
     model = HumanModel(offsets, name=subject or 'bvh_subject')
 
-    ours: Dict[str, np.ndarray] = {}
-    for joint in ['base'] + [j for j, _ in JOINTS]:
-        ours[joint] = WORLD_FROM_BVH @ globals_[:, index[joint]] @ corrections[joint]
-    local = [ours['base']]
+    points = {j: unit_scale * positions[:, index[j]] @ WORLD_FROM_BVH.T for j in index}
+    leaves = {}
     for joint, parent in JOINTS:
-        parent_rot = ours[parent or 'base']
-        local.append(np.swapaxes(parent_rot, -1, -2) @ ours[joint])
-    local_rot = np.stack(local, axis=1)                     # (F, 21, 3, 3)
-    angles = rotations.matrix_to_euler_xyz(local_rot)       # (F, 21, 3)
-    base_pos = unit_scale * positions[:, index['base']] @ WORLD_FROM_BVH.T
-    states = np.concatenate((base_pos, angles.reshape(len(angles), -1)), axis=1)
-    assert states.shape[1] == STATE_DIM
+        if not _CHILDREN.get(joint):
+            # The capture's rotation of the leaf relative to its parent, in the
+            # parent bone's axes (the correction maps ours onto the capture's).
+            c = corrections[parent]
+            relative = np.swapaxes(globals_[:, index[parent]], -1, -2) @ globals_[:, index[joint]]
+            leaves[joint] = c.T @ relative @ c
+    try:
+        states = state_from_positions(model, points, leaves)
+    except ValueError as exc:
+        raise BvhError(f'{clip.path}: cannot map this skeleton: {exc}') from exc
     times = np.arange(len(states)) * clip.frame_time
     return Retargeted(model, states, times, clip.rate)
 

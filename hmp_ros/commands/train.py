@@ -31,6 +31,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                       help='also train on windows that observe the person standing still '
                            'before a clip that starts at rest (the first frame held, as '
                            'the reaching experiment pads), and on padded short clips')
+    data.add_argument('--hold-out-style', action='append', default=[], metavar='STYLE',
+                      help='leave this capture style (active, elderly, ...; repeatable) out of '
+                           'training and validate on its training-split clips instead: '
+                           'validation on people the network never saw')
     data.add_argument('--val-fraction', type=float, default=0.1,
                       help='fraction of the training files held out for validation (0.1)')
 
@@ -51,6 +55,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                      help='weight of the base-position term of the loss (1 = paper)')
     opt.add_argument('--grad-clip', type=float, default=1.0,
                      help='clip the gradient norm to this (0 = off; 1)')
+    opt.add_argument('--augment', default='none', metavar='LIST',
+                     help='comma-separated augmentations besides the vertical rotation: '
+                          'mirror, scale, warp, noise; or all / none (none)')
+    opt.add_argument('--max-steps', type=int, default=None,
+                     help='stop after this many optimiser steps in all (equal-length runs)')
     opt.add_argument('--seed', type=int, default=0, help='seed of weights and batches (0)')
     opt.add_argument('--max-minutes', type=float, default=None,
                      help='stop (and save a resumable checkpoint) after this many minutes')
@@ -74,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .. import dataset
     from ..model import distributed
+    from ..model.augmentation import parse_augmentations, source_length
     from ..model.checkpoint import CheckpointError, load_checkpoint
     from ..model.training import (TrainConfig, last_checkpoint_path, prepare_windows,
                                   split_validation, train)
@@ -89,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
             lr=args.lr, seed=args.seed, observed=args.observed, predicted=args.predicted,
             val_every=args.val_every, max_minutes=args.max_minutes,
             position_weight=args.position_weight, grad_clip=args.grad_clip or None,
-            workers=args.workers, resume=args.resume, progress=not args.no_progress)
+            workers=args.workers, resume=args.resume, progress=not args.no_progress,
+            augment=parse_augmentations(args.augment), max_steps=args.max_steps)
         if args.stride < 1:
             raise ValueError(f'invalid stride: {args.stride}')
         if args.out.suffix not in ('.safetensors', '.pt', '.pth'):
@@ -117,12 +128,25 @@ def run(args: argparse.Namespace) -> int:
         rates = sorted({m.rate for m in motions})
         if rates[-1] - rates[0] > 1e-3 * rates[0]:
             raise CommandError(f'motions have different rates {rates[0]:g} .. {rates[-1]:g} Hz')
-        held = split_validation([m.name for m in motions], [m.content for m in motions],
-                                args.val_fraction)
+        if args.hold_out_style:
+            styles = {dataset.style_of(m.name) for m in motions}
+            unknown = sorted(set(args.hold_out_style) - styles)
+            if unknown:
+                raise CommandError(f'--hold-out-style {", ".join(unknown)}: no such style in the '
+                                   f'data (it has {", ".join(sorted(styles))})')
+            held = [dataset.style_of(m.name) in args.hold_out_style for m in motions]
+        else:
+            held = split_validation([m.name for m in motions], [m.content for m in motions],
+                                    args.val_fraction)
         fit = [m for m, h in zip(motions, held) if not h]
         val = [m for m, h in zip(motions, held) if h]
+        if not fit:
+            raise CommandError('no training motions left after holding out '
+                               + ', '.join(args.hold_out_style))
         still = args.observed - 1 if args.still_start else 0
-        train_w = dataset.make_windows(fit, args.observed, args.predicted, args.stride,
+        extra = source_length(args.observed + args.predicted, config.augment) \
+            - (args.observed + args.predicted)
+        train_w = dataset.make_windows(fit, args.observed, args.predicted + extra, args.stride,
                                        pad=args.still_start, still_start=still)
         val_w = dataset.make_windows(val, args.observed, args.predicted, args.stride,
                                      pad=args.still_start, still_start=still)
@@ -133,13 +157,17 @@ def run(args: argparse.Namespace) -> int:
         if ctx.is_main:
             print(f'hmp train: {len(fit)} training files ({len(train_w)} windows), '
                   f'{len(val)} validation files ({len(val_w)} windows); '
-                  f'contents {", ".join(contents)}; device {ctx.device}, '
+                  f'contents {", ".join(contents)}; '
+                  + (f'held-out styles {", ".join(args.hold_out_style)}; ' if args.hold_out_style else '')
+                  + f'augmentation {", ".join(("rotation",) + config.augment)}; device {ctx.device}, '
                   f'{ctx.world_size} process(es)', file=sys.stderr, flush=True)
         info = {
             'data': [str(p) for p in args.data],
             'split': 'train (hmp_ros.dataset test split excluded)',
             'contents': contents,
             'train_files': len(fit), 'val_files': len(val),
+            'styles': sorted({dataset.style_of(m.name) for m in fit}),
+            'held_out_styles': sorted(args.hold_out_style),
             'val_file_names': sorted(m.name for m in val),
             'stride': args.stride, 'command': ' '.join(['hmp'] + sys.argv[1:]),
         }

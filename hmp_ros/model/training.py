@@ -6,8 +6,11 @@ part of those training files (``val_fraction`` per content, split by file,
 independent of ``--seed``) is held out for validation; the test split is
 never touched. All windows are first brought to canonical form
 (:func:`hmp_ros.model.continuity.canonical_windows`); every training batch is
-then rotated randomly about the vertical (:mod:`hmp_ros.model.augmentation`);
-validation windows are not rotated.
+then augmented (:mod:`hmp_ros.model.augmentation`: optionally time-warped,
+mirrored, scaled and given input noise, always rotated randomly about the
+vertical); validation windows are not augmented. ``hold_out`` groups (a whole
+style, say) are kept out of training by the command and validated on instead,
+so that model selection judges people the network never saw.
 
 Optimisation: Adam (default lr 1e-4, batch 8 as in the paper), loss
 :func:`hmp_ros.model.loss.motion_loss` over the whole window, gradient norm
@@ -28,14 +31,14 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from ..skeleton import STATE_DIM
-from .augmentation import random_rotation
+from .augmentation import augment_batch, input_noise, random_rotation, source_length
 from .checkpoint import ModelSpec, load_checkpoint, save_checkpoint
 from .continuity import canonical_windows
 from .distributed import DistributedContext
@@ -64,6 +67,8 @@ class TrainConfig:
     resume: Optional[Path] = None
     progress: bool = True
     stats_windows: int = 8192
+    augment: Tuple[str, ...] = ()
+    max_steps: Optional[int] = None
 
     def __post_init__(self):
         self.out = Path(self.out)
@@ -75,6 +80,13 @@ class TrainConfig:
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f'invalid {name}: {getattr(self, name)!r}')
+        if self.max_steps is not None and not self.max_steps >= 1:
+            raise ValueError(f'max_steps must be at least 1, got {self.max_steps!r}')
+        from .augmentation import AUGMENTATIONS
+        self.augment = tuple(self.augment)
+        unknown = sorted(set(self.augment) - set(AUGMENTATIONS))
+        if unknown:
+            raise ValueError(f'unknown augmentation {", ".join(unknown)}')
         if self.max_minutes is not None and not self.max_minutes > 0:
             raise ValueError(f'max_minutes must be positive, got {self.max_minutes!r}')
 
@@ -130,12 +142,15 @@ def prepare_windows(windows: np.ndarray, chunk: int = 2048) -> np.ndarray:
 
 
 class _EpochBatches(Dataset):
-    """Batch ``i`` of one epoch: gathered and randomly rotated windows."""
+    """Batch ``i`` of one epoch: gathered, augmented windows and the network's input."""
 
     def __init__(self, windows: np.ndarray, batches: List[List[int]], seed: int,
-                 epoch: int, rank: int, start: int):
+                 epoch: int, rank: int, start: int, length: int = 0,
+                 augment: Sequence[str] = (), observed: int = 0):
         self.windows, self.batches = windows, batches
         self.seed, self.epoch, self.rank, self.start = seed, epoch, rank, start
+        self.length = length or windows.shape[1]
+        self.augment, self.observed = tuple(augment), observed
 
     def __len__(self):
         return len(self.batches) - self.start
@@ -143,8 +158,13 @@ class _EpochBatches(Dataset):
     def __getitem__(self, i):
         index = self.start + i
         rng = np.random.default_rng([self.seed, self.epoch, self.rank, index])
-        batch = random_rotation(self.windows[self.batches[index]], rng)
-        return torch.from_numpy(batch.astype(np.float32))
+        batch = augment_batch(self.windows[self.batches[index]], self.length, self.augment, rng)
+        clean = torch.from_numpy(batch.astype(np.float32))
+        if 'noise' not in self.augment:
+            return clean, clean
+        noisy = batch.copy()
+        noisy[:, :self.observed] += input_noise(noisy[:, :self.observed].shape, rng)
+        return clean, torch.from_numpy(noisy.astype(np.float32))
 
 
 def epoch_batches(num_windows: int, batch: int, seed: int, epoch: int,
@@ -214,9 +234,10 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
     """Train on prepared (canonical) windows of length observed + predicted."""
     ctx = ctx or DistributedContext()
     length = config.observed + config.predicted
-    for name, w in (('training', train_windows), ('validation', val_windows)):
-        if w is not None and (w.ndim != 3 or w.shape[1:] != (length, STATE_DIM)):
-            raise ValueError(f'{name} windows must be (W, {length}, {STATE_DIM}), got {w.shape}')
+    source = source_length(length, config.augment)
+    for name, w, need in (('training', train_windows, source), ('validation', val_windows, length)):
+        if w is not None and (w.ndim != 3 or w.shape[1:] != (need, STATE_DIM)):
+            raise ValueError(f'{name} windows must be (W, {need}, {STATE_DIM}), got {w.shape}')
     if len(train_windows) == 0:
         raise ValueError('no training windows (motions shorter than observed + predicted?)')
     if val_windows is not None and len(val_windows) == 0:
@@ -273,7 +294,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             'epochs_completed': epoch, 'steps': step, 'batch': config.batch,
             'world_size': ctx.world_size, 'lr': config.lr, 'optimizer': 'Adam',
             'seed': config.seed, 'position_weight': config.position_weight,
-            'grad_clip': config.grad_clip, 'augmentation': 'random rotation about Z (uniform)',
+            'grad_clip': config.grad_clip,
+            'augmentation': ', '.join(('random rotation about Z (uniform)',) + config.augment),
             'train_windows': int(len(train_windows)),
             'val_windows': int(0 if val_windows is None else len(val_windows)),
             'training_time_s': round(elapsed_before + time.monotonic() - started, 1),
@@ -323,7 +345,7 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
                   f't {record["elapsed_s"]:.0f}s{" (best)" if improved else ""}')
 
     deadline = None if config.max_minutes is None else started + 60.0 * config.max_minutes
-    stopped = False
+    stopped = config.max_steps is not None and step >= config.max_steps
     window_sum, window_count = 0.0, 0
     ema = None
     progress = None
@@ -333,7 +355,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
     try:
         while epoch < config.epochs and not stopped:
             batches = epoch_batches(len(train_windows), config.batch, config.seed, epoch, ctx)
-            data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch)
+            data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch,
+                                 length, config.augment, config.observed)
             loader = DataLoader(data, batch_size=None, shuffle=False,
                                 num_workers=config.workers,
                                 persistent_workers=False)
@@ -342,9 +365,10 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
                 progress.update(start_batch)
                 progress.set_description(f'epoch {epoch + 1}/{config.epochs}')
             index = start_batch
-            for batch in loader:
+            for batch, inputs in loader:
                 batch = batch.to(ctx.device, non_blocking=True)
-                loss = frame_losses(model(batch, config.observed), batch[:, 2:],
+                inputs = batch if inputs is batch else inputs.to(ctx.device, non_blocking=True)
+                loss = frame_losses(model(inputs, config.observed), batch[:, 2:],
                                     config.position_weight).mean()
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
@@ -362,7 +386,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
                 if progress is not None:
                     progress.update(1)
                     progress.set_postfix(loss=f'{ema:.4f}', refresh=False)
-                out_of_time = deadline is not None and time.monotonic() > deadline
+                out_of_time = ((deadline is not None and time.monotonic() > deadline)
+                               or (config.max_steps is not None and step >= config.max_steps))
                 if ctx.any(out_of_time):
                     stopped = True
                 at_end = index == len(batches)
@@ -382,6 +407,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
         if progress is not None:
             progress.close()
     if stopped:
-        _log(ctx, f'stopped after {config.max_minutes} minutes at step {step}; '
+        limit = (f'{config.max_steps} steps' if config.max_steps is not None
+                 and step >= config.max_steps else f'{config.max_minutes} minutes')
+        _log(ctx, f'stopped after {limit} at step {step}; '
                   f'resume with --resume {config.last_path}')
     return TrainResult(net, spec_now(), best_path, last_path, history, step, stopped)

@@ -2,8 +2,10 @@ import numpy as np
 import pytest
 
 from hmp_ros.bvh import BvhError, read_bvh
+from hmp_ros import rotations, state
 from hmp_ros.kinematics import HumanModel
-from hmp_ros.retarget import capture_key_points, resample, retarget
+from hmp_ros.retarget import capture_key_points, resample, retarget, state_from_positions
+from hmp_ros.skeleton import JOINTS, STATE_DIM
 
 
 def test_key_joints_match_the_capture_on_unseen_test_clips(test_split_clips):
@@ -14,8 +16,7 @@ def test_key_joints_match_the_capture_on_unseen_test_clips(test_split_clips):
         # Through the URDF, as a consumer of the bag would do it.
         model = HumanModel.from_urdf_string(result.model.to_urdf())
         error = np.linalg.norm(model.key_points(result.states) - capture_key_points(clip), axis=-1)
-        assert error.mean(axis=0).max() < 0.03, path.name    # 3 cm mean per joint
-        assert error.max() < 0.03, path.name
+        assert error.max() < 0.001, path.name                # 1 mm, every frame and joint
 
 
 def test_subject_segments_come_from_the_file(test_split_clips):
@@ -54,3 +55,49 @@ def test_resample_keeps_endpoints_and_interpolates_rotations():
     np.testing.assert_allclose(new_times, [0, 0.25, 0.5, 0.75, 1.0])
     np.testing.assert_allclose(out[2, :3], [0.5, 1.0, 1.5])
     np.testing.assert_allclose(out[:, 5], [0, 0.25, 0.5, 0.75, 1.0], atol=1e-9)
+
+
+def _joint_angles(states: np.ndarray) -> np.ndarray:
+    """(F, 20) rotation angle of every joint (the norm of its exp-map)."""
+    expmap = state.urdf_to_expmap(states, time_axis=0)[:, 6:].reshape(len(states), 20, 3)
+    return np.linalg.norm(expmap, axis=-1)
+
+
+def test_joint_angles_are_small_and_far_from_pi_on_every_subject(test_split_clips):
+    names = [j for j, _ in JOINTS]
+    standing = {}
+    for path in test_split_clips:
+        states = retarget(read_bvh(path)).states
+        angles = _joint_angles(states)
+        # Ordinary motion never brings a joint near the exp-map's singularity.
+        assert angles.max() < 2.8, (path.name, names[int(angles.max(0).argmax())])
+        if 'raise-up' in path.name:       # these clips start standing still
+            standing[path.name] = angles[0]
+    assert len(standing) >= 3
+    first = np.array(list(standing.values()))
+    spine = [names.index(j) for j in ('pelvis', 'torso', 'neck', 'head')]
+    arms = [names.index(j) for j in ('lShoulder', 'rShoulder')]
+    # Standing: the spine near zero for every subject, the arms about a quarter
+    # turn down from the zero pose's arms-out, nothing else beyond 1.25 rad.
+    assert first[:, spine].max() < 0.6
+    assert (0.9 < first[:, arms]).all() and (first[:, arms] < 1.6).all()
+    others = [i for i in range(20) if i not in arms]
+    assert first[:, others].max() < 1.25
+
+
+def test_zero_pose_gives_zero_angles_and_positions_round_trip():
+    model = HumanModel.default()
+    rng = np.random.default_rng(4)
+    zero = np.zeros((5, STATE_DIM))
+    zero[:, :3] = rng.normal(size=(5, 3))
+    zero[:, 3:6] = rng.uniform(-1.0, 1.0, size=(5, 3))        # any base pose
+    recovered = state_from_positions(model, model.joint_positions(zero))
+    np.testing.assert_allclose(recovered[:, 6:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(rotations.euler_xyz_to_matrix(recovered[:, 3:6]),
+                               rotations.euler_xyz_to_matrix(zero[:, 3:6]), atol=1e-9)
+    # A moving body (joints twisted too): positions alone give back every joint position.
+    moving = zero.copy()
+    moving[:, 6:] = rng.uniform(-0.8, 0.8, size=(5, STATE_DIM - 6))
+    points = model.joint_positions(moving)
+    again = model.joint_positions(state_from_positions(model, points))
+    np.testing.assert_allclose(again, points, atol=1e-9)

@@ -1,0 +1,137 @@
+#!/usr/bin/env python3
+"""Leave-one-style-out validation: for each capture style, train without it, score on it.
+
+    scripts/leave_one_style_out.py                       # both configurations, all styles
+    scripts/leave_one_style_out.py --config full=all --steps 400 --style elderly
+
+Each fold trains ``hmp train --hold-out-style STYLE`` for the same number of
+steps (so configurations compare at equal length), then forecasts the held-out
+style's training-split clips (the test split stays untouched) with the fold's
+*last* checkpoint (no selection on the held-out clips) beside both baselines.
+Every fold's result is written as it comes to ``<results>/<config>/<style>.json``
+and the summary table to ``<results>/README.md``; a fold already there is
+skipped, and an interrupted fold resumes from its ``.last`` checkpoint, so the
+whole study can run across sessions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hmp_ros import dataset  # noqa: E402
+from hmp_ros.evaluation.forecast import run_forecast  # noqa: E402
+from hmp_ros.evaluation.methods import forecasters  # noqa: E402
+from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
+
+HORIZONS_MS = (33.3, 125, 250, 375, 500, 625, 750, 875, 1000)
+DEFAULT_CONFIGS = ('rotation=none', 'full=all')
+
+
+def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
+    last = last_checkpoint_path(out)
+    command = [sys.executable, '-m', 'hmp_ros.cli', 'train', '--data', str(args.data),
+               '--out', str(out), '--hold-out-style', style, '--augment', augment,
+               '--max-steps', str(args.steps), '--hidden', '256', '--layers', '3',
+               '--batch', '64', '--lr', '1e-3', '--epochs', '1000', '--still-start',
+               '--val-every', str(max(args.steps // 4, 1)), '--seed', '0', '--device', 'cpu',
+               '--threads', str(args.threads), '--no-progress']
+    if last.exists():
+        command += ['--resume', str(last)]
+    print(f'[{name}/{style}] training {args.steps} steps'
+          + (' (resuming)' if last.exists() else ''), flush=True)
+    subprocess.run(command, check=True, cwd=ROOT)
+
+
+def score_fold(args, style: str, checkpoint: Path) -> dict:
+    motions = [m for m in dataset.load_motions([args.data], split='train')
+               if dataset.style_of(m.name) == style and not m.is_test]
+    result = run_forecast(motions, forecasters(checkpoint), horizons_ms=HORIZONS_MS)
+    result['style'] = style
+    result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
+                               else checkpoint)
+    return result
+
+
+def summary(results_dir: Path) -> str:
+    lines = ['# Leave-one-style-out validation', '',
+             'Written by `scripts/leave_one_style_out.py`. Each row: a network trained '
+             'without that style for the same number of steps, scored (last checkpoint) on the '
+             "style's training-split clips. Body error (sum over the 9 key points, metres).", '']
+    for config_dir in sorted(p for p in results_dir.iterdir() if p.is_dir()):
+        folds = [json.loads(p.read_text()) for p in sorted(config_dir.glob('*.json'))]
+        if not folds:
+            continue
+        meta = folds[0].get('fold', {})
+        lines += [f'## `{config_dir.name}` (augmentation: {meta.get("augment")}, '
+                  f'{meta.get("steps")} steps)', '',
+                  '| held-out style | windows | net / zero vel. at 1 s | net / const. vel. at 1 s '
+                  '| below const. vel. at every horizon | first frame: net / const. vel. |',
+                  '|---|---|---|---|---|---|']
+        ratios = []
+        for fold in folds:
+            m = fold['methods']
+            net, zv, cv = (m[k]['body'] for k in ('network', 'zero_velocity', 'constant_velocity'))
+            ratios.append(net[-1] / zv[-1])
+            below = all(n < c for n, c in zip(net, cv))
+            lines.append(f'| {fold["style"]} | {fold["n_windows"]} | {net[-1] / zv[-1]:.3f} | '
+                         f'{net[-1] / cv[-1]:.3f} | {"yes" if below else "no"} | '
+                         f'{net[0] / cv[0]:.2f} |')
+        lines += ['', f'Mean network / zero velocity at 1 s over {len(ratios)} folds: '
+                  f'**{sum(ratios) / len(ratios):.3f}**', '']
+    return '\n'.join(lines) + '\n'
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--data', type=Path, default=ROOT.parent / 'shared/data/bandai-namco-2')
+    parser.add_argument('--config', action='append', default=[], metavar='NAME=AUGMENT',
+                        help=f'configuration(s) to compare (default {", ".join(DEFAULT_CONFIGS)})')
+    parser.add_argument('--style', action='append', default=[], help='only these styles')
+    parser.add_argument('--steps', type=int, default=400, help='training steps per fold (400)')
+    parser.add_argument('--threads', type=int, default=1, help='torch threads per fold (1)')
+    parser.add_argument('--runs', type=Path, default=ROOT / 'runs/loso')
+    parser.add_argument('--results', type=Path, default=ROOT / 'docs/results/loso')
+    args = parser.parse_args()
+    if not args.data.exists():
+        parser.error(f'{args.data}: no such data directory')
+    configs = [c.split('=', 1) for c in (args.config or DEFAULT_CONFIGS)]
+    if any(len(c) != 2 for c in configs):
+        parser.error('--config takes NAME=AUGMENT, e.g. full=all')
+    styles = args.style or sorted({dataset.style_of(m.name)
+                                   for m in dataset.load_motions([args.data], split='train')})
+    for style in styles:          # style-major: each style's configurations side by side
+        for name, augment in configs:
+            target = args.results / name / f'{style}.json'
+            if target.exists() and json.loads(target.read_text())['fold']['steps'] == args.steps:
+                print(f'[{name}/{style}] done already: {target}', flush=True)
+                continue
+            out = args.runs / name / f'{style}.safetensors'
+            out.parent.mkdir(parents=True, exist_ok=True)
+            started = time.monotonic()
+            train_fold(args, name, augment, style, out)
+            result = score_fold(args, style, last_checkpoint_path(out))
+            result['fold'] = {'config': name, 'augment': augment, 'steps': args.steps,
+                              'threads': args.threads,
+                              'wall_s': round(time.monotonic() - started, 1)}
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = target.with_suffix('.tmp')
+            tmp.write_text(json.dumps(result, indent=1))
+            tmp.replace(target)
+            (args.results / 'README.md').write_text(summary(args.results))
+            net = result['methods']['network']['body'][-1]
+            zv = result['methods']['zero_velocity']['body'][-1]
+            print(f'[{name}/{style}] network / zero velocity at 1 s: {net / zv:.3f}', flush=True)
+    print((args.results / 'README.md').read_text())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
