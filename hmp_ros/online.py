@@ -28,8 +28,28 @@ duplicate, a slightly older one as out of order (both counted, see
 :meth:`stats`); a gap longer than ``max_gap`` seconds, forwards or backwards
 (a recording played again, a tracker restarted with another clock), starts
 the history afresh (counted as a reset), since interpolating across it would
-invent motion. Malformed states (wrong size, non-finite values, a
-non-integer stamp) raise ``ValueError``.
+invent motion. A state that implies a speed beyond :mod:`hmp_ros.limits`
+(``MAX_BASE_SPEED``, ``MAX_JOINT_SPEED``, plus the noise allowances) relative
+to the newest buffered one is dropped (counted as ``too_fast``;
+:meth:`OnlinePredictor.last_drop` says why). Malformed states (wrong size,
+non-finite values or values beyond the limits of :mod:`hmp_ros.limits`, a
+stamp that is not integer nanoseconds of a ROS time) raise ``ValueError``.
+
+One bad frame must not cost the history, and a real jump must not be
+refused forever; both are settled by :data:`CONFIRM_FRAMES` consistent
+frames (in order, within ``max_gap`` and the speed limits of each other):
+
+- after a reset by a gap, the previous history is kept aside until the new
+  one has ``CONFIRM_FRAMES`` states. A state that continues the previous
+  history before then (a single frame stamped far in the past or future,
+  then the stream goes on) puts it back and discards the new one (counted
+  as ``resets_undone``);
+- ``CONFIRM_FRAMES`` consecutive too-fast states that are consistent with
+  each other (a tracker that re-identified someone, or an absurd state that
+  became the newest one after a reset) start the history afresh from them
+  (counted as a reset). Isolated too-fast states never do.
+
+Valid streams never meet either case, so their history is unchanged.
 
 Threads: input (:meth:`add`, the setters) and :meth:`step` may run in
 different threads (a node's subscriptions and its compute timer); the
@@ -52,6 +72,7 @@ from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 
+from . import limits
 from . import rotations
 from . import state as state_layout
 from .kinematics import HumanModel
@@ -60,7 +81,7 @@ from .optim.config import OptimizationConfig
 from .optim.problem import HumanTask, MotionProblem
 from .optim.solver import WarmStart
 from .scene.primitives import Scene
-from .skeleton import KEY_POINT_INDEX, KEY_POINTS, NUM_ROTATIONS, STATE_DIM
+from .skeleton import KEY_POINT_INDEX, KEY_POINTS, NUM_ROTATIONS, STATE_DIM, STATE_NAMES
 
 DEFAULT_PERSON = 'default'
 DEFAULT_HORIZON = 30
@@ -72,6 +93,12 @@ SNAP_NS = 500_000
 CATCH_UP_FRAMES = 15
 # Hard cap of buffered samples per person (a 1 kHz source fills it in 4 s).
 MAX_BUFFERED = 4096
+# Consistent frames that settle a jump (see the module doc): 0.1 s at 30 Hz,
+# more than a glitch repeats, few enough that a real jump costs little.
+CONFIRM_FRAMES = 3
+# Stamps must be a ROS time (builtin_interfaces/Time: int32 seconds).
+MIN_STAMP_NS = -(2**31) * NS_PER_S
+MAX_STAMP_NS = 2**31 * NS_PER_S - 1
 
 
 class NotReadyError(RuntimeError):
@@ -118,21 +145,41 @@ class Prediction:
         return self.stamps_ns - self.last_stamp_ns
 
 
+def _buffer() -> Deque:
+    return deque(maxlen=MAX_BUFFERED)
+
+
+@dataclass
+class _Stash:
+    """A history set aside by a reset, until the new history is confirmed."""
+
+    stamps: Deque[int]
+    states: Deque[np.ndarray]
+    warm: WarmStart
+    warm_stamp: Optional[int]
+
+
 @dataclass
 class _Track:
     """History and optimisation state of one person."""
 
-    stamps: Deque[int] = field(default_factory=lambda: deque(maxlen=MAX_BUFFERED))
-    states: Deque[np.ndarray] = field(default_factory=lambda: deque(maxlen=MAX_BUFFERED))
+    stamps: Deque[int] = field(default_factory=_buffer)
+    states: Deque[np.ndarray] = field(default_factory=_buffer)
     received: int = 0
     accepted: int = 0
     duplicates: int = 0
     out_of_order: int = 0
     resets: int = 0
+    too_fast: int = 0
+    resets_undone: int = 0
     warm: WarmStart = field(default_factory=WarmStart)
     warm_stamp: Optional[int] = None   # newest stamp of the cycle the warm start came from
     goal: Optional[np.ndarray] = None
     goal_index: int = KEY_POINT_INDEX['rWrist']
+    stash: Optional[_Stash] = None     # the history before a reset not yet confirmed
+    # Consecutive too-fast states consistent with each other, oldest first.
+    candidates: List[Tuple[int, np.ndarray]] = field(default_factory=list)
+    last_drop: str = ''
 
     def clear(self) -> None:
         self.stamps.clear()
@@ -143,7 +190,8 @@ class _Track:
     def counters(self) -> Dict[str, int]:
         return {'received': self.received, 'accepted': self.accepted,
                 'duplicates': self.duplicates, 'out_of_order': self.out_of_order,
-                'resets': self.resets, 'buffered': len(self.stamps)}
+                'resets': self.resets, 'too_fast': self.too_fast,
+                'resets_undone': self.resets_undone, 'buffered': len(self.stamps)}
 
 
 def _check_horizon(horizon) -> int:
@@ -219,12 +267,16 @@ class OnlinePredictor:
     rate); ``config``: optimisation settings (``OptimizationConfig.default()``
     if None); ``optimise``: bend predictions when a goal or obstacles are
     set; ``goal_key_point``: the key point a goal is for; ``max_gap``:
-    seconds between two states beyond which the history restarts.
+    seconds between two states beyond which the history restarts;
+    ``max_base_speed`` (m/s) and ``max_joint_speed`` (rad/s): speeds beyond
+    which a state is dropped as too fast (defaults: :mod:`hmp_ros.limits`).
     """
 
     def __init__(self, predictor: MotionPredictor, human: Optional[HumanModel] = None,
                  horizon: int = DEFAULT_HORIZON, config: Optional[OptimizationConfig] = None,
-                 optimise: bool = False, goal_key_point: str = 'rWrist', max_gap: float = 0.5):
+                 optimise: bool = False, goal_key_point: str = 'rWrist', max_gap: float = 0.5,
+                 max_base_speed: float = limits.MAX_BASE_SPEED,
+                 max_joint_speed: float = limits.MAX_JOINT_SPEED):
         if not isinstance(predictor, MotionPredictor):
             raise TypeError(f'predictor must be a MotionPredictor, got {type(predictor).__name__}')
         self.predictor = predictor
@@ -241,6 +293,13 @@ class OnlinePredictor:
         if self.max_gap_ns <= self.frame_ns:
             raise ValueError(f'max_gap ({max_gap} s) must exceed one model frame '
                              f'({1 / self.rate:.4f} s)')
+        for name, value in (('max_base_speed', max_base_speed),
+                            ('max_joint_speed', max_joint_speed)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= 0:
+                raise ValueError(f'{name} must be a positive number, got {value!r}')
+        self.max_base_speed = float(max_base_speed)
+        self.max_joint_speed = float(max_joint_speed)
         self.scene: Optional[Scene] = None
         self._tracks: Dict[str, _Track] = {}
         self._lock = threading.RLock()
@@ -333,38 +392,76 @@ class OnlinePredictor:
 
     # ----------------------------------------------------------------- input
     def add(self, stamp_ns: int, state_urdf, person: str = DEFAULT_PERSON) -> bool:
-        """Buffer one observed URDF state; False if dropped (duplicate or out of order).
+        """Buffer one observed URDF state; False if dropped (duplicate, out of
+        order or too fast: :meth:`last_drop` says why).
 
         Raises ``ValueError`` for a malformed state or stamp (nothing is buffered).
         """
         if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)):
             raise ValueError(f'stamp must be integer nanoseconds, got {stamp_ns!r}')
+        stamp = int(stamp_ns)
+        if not MIN_STAMP_NS <= stamp <= MAX_STAMP_NS:
+            raise ValueError(f'stamp {stamp} ns is not a ROS time (int32 seconds)')
         state = np.asarray(state_urdf, dtype=np.float64)
         if state.shape != (STATE_DIM,):
             raise ValueError(f'state must have {STATE_DIM} values, got shape {state.shape}')
         if not np.all(np.isfinite(state)):
             raise ValueError('state contains non-finite values')
-        stamp = int(stamp_ns)
+        beyond = limits.out_of_bounds(state)
+        if beyond.size:
+            raise ValueError('state is beyond the physical limits of hmp_ros.limits at '
+                             + ', '.join(f'{STATE_NAMES[i]} = {state[i]:.3g}' for i in beyond[:8]))
         with self._lock:
             return self._add(stamp, state, person)
+
+    def last_drop(self, person: str = DEFAULT_PERSON) -> str:
+        """Why the newest dropped state of ``person`` was dropped ('' if none was)."""
+        track = self._tracks.get(person)
+        return '' if track is None else track.last_drop
+
+    def _too_fast(self, stamp0: int, state0: np.ndarray, stamp: int, state: np.ndarray
+                  ) -> Optional[str]:
+        return limits.implausible_motion(stamp - stamp0, state0, state,
+                                         self.max_base_speed, self.max_joint_speed)
+
+    def _continues(self, stamp0: int, state0: np.ndarray, stamp: int, state: np.ndarray) -> bool:
+        """``stamp, state`` can follow ``stamp0, state0`` in one stream."""
+        return (0 < stamp - stamp0 <= self.max_gap_ns
+                and self._too_fast(stamp0, state0, stamp, state) is None)
 
     def _add(self, stamp: int, state: np.ndarray, person: str) -> bool:
         track = self._track(person)
         track.received += 1
+        stash = track.stash
+        if stash is not None and self._continues(stash.stamps[-1], stash.states[-1], stamp, state):
+            self._undo_reset(track)
         if track.stamps:
             newest = track.stamps[-1]
             if stamp == newest:
                 track.duplicates += 1
+                track.last_drop = f'duplicate stamp {stamp} ns'
                 return False
             if newest - self.max_gap_ns <= stamp < newest:
                 track.out_of_order += 1
+                track.last_drop = (f'stamp {stamp} ns is {(newest - stamp) / 1e6:.3f} ms older '
+                                   'than the newest state')
                 return False
             if abs(stamp - newest) > self.max_gap_ns:
-                track.clear()
-                track.resets += 1
+                self._restart(track)
+            else:
+                why = self._too_fast(newest, track.states[-1], stamp, state)
+                if why is not None:
+                    return self._drop_too_fast(track, stamp, state, why)
+        self._append(track, stamp, state)
+        return True
+
+    def _append(self, track: _Track, stamp: int, state: np.ndarray) -> None:
         track.stamps.append(stamp)
         track.states.append(state.copy())
         track.accepted += 1
+        track.candidates.clear()
+        if track.stash is not None and len(track.stamps) >= CONFIRM_FRAMES:
+            track.stash = None   # the new history is confirmed
         # Keep one sample before the window start (interpolation needs it), one spare
         # frame, and CATCH_UP_FRAMES more so that a late cycle can still answer the
         # frames it missed (predict_many).
@@ -372,6 +469,47 @@ class OnlinePredictor:
         while len(track.stamps) > 2 and track.stamps[1] <= keep_from:
             track.stamps.popleft()
             track.states.popleft()
+
+    def _restart(self, track: _Track) -> None:
+        """Start the history afresh; a confirmed one is set aside (see the module doc)."""
+        if track.stash is None and len(track.stamps) >= CONFIRM_FRAMES:
+            track.stash = _Stash(track.stamps, track.states, track.warm, track.warm_stamp)
+            track.stamps, track.states = _buffer(), _buffer()
+            track.warm = WarmStart(self.config.warm_start_shift)
+            track.warm_stamp = None
+        else:   # an unconfirmed history (or too short to be one) is discarded
+            track.clear()
+        track.candidates.clear()
+        track.resets += 1
+
+    def _undo_reset(self, track: _Track) -> None:
+        """The stream went on from before the last reset: back to that history."""
+        stash = track.stash
+        dropped = len(track.stamps)
+        track.stamps, track.states = stash.stamps, stash.states
+        track.warm, track.warm_stamp = stash.warm, stash.warm_stamp
+        track.stash = None
+        track.candidates.clear()
+        track.resets_undone += 1
+        track.last_drop = (f'{dropped} state(s) after a jump in time discarded: the stream went on '
+                           f'from {track.stamps[-1]} ns')
+
+    def _drop_too_fast(self, track: _Track, stamp: int, state: np.ndarray, why: str) -> bool:
+        track.too_fast += 1
+        track.last_drop = f'state stamped {stamp} ns is too fast for a person: {why}'
+        chain = track.candidates
+        if chain and not self._continues(chain[-1][0], chain[-1][1], stamp, state):
+            chain.clear()
+        chain.append((stamp, state.copy()))
+        if len(chain) < CONFIRM_FRAMES:
+            return False
+        # Consistent among themselves: the person is really there now.
+        frames = list(chain)
+        track.clear()
+        track.stash = None
+        track.resets += 1
+        for s, x in frames:
+            self._append(track, s, x)
         return True
 
     def ready(self, person: str = DEFAULT_PERSON) -> bool:
@@ -572,6 +710,10 @@ class OnlinePredictor:
             summary = result.summary()
             if result.fell_back:
                 fell_back, reason = True, f'solver fell back: {result.reason}'
+            elif result.no_progress:
+                # The budget ended before the first step: publish the network's own
+                # prediction rather than an unchecked start point.
+                fell_back, reason = True, f'no progress within the budget: {result.reason}'
             else:
                 optimised, future = True, states
         with torch.no_grad():
@@ -609,6 +751,8 @@ class OnlinePredictor:
         if result.fell_back:
             track.warm.reset()
             track.warm_stamp = None
+            return None, result, init is not None
+        if result.no_progress:      # keep the warm start for the next cycle
             return None, result, init is not None
         track.warm.update(result.variables)
         track.warm_stamp = newest

@@ -243,10 +243,13 @@ class JointPlanner:
         solve_time = time.perf_counter() - start
 
         stamps = newest + np.round(np.arange(horizon + 1) * online.frame_ns).astype(np.int64)
-        stopped = bool(result.fell_back)
+        # A fall-back (non-finite values) or no step within the budget: the plan is
+        # unchecked, so the robot stops where it is.
+        stopped = bool(result.failed)
         if stopped:
-            self._warm.reset()
-            self._warm_stamp = None
+            if result.fell_back:
+                self._warm.reset()
+                self._warm_stamp = None
             self.stops += 1
             q = np.repeat(state.q[None], horizon + 1, axis=0)
             human_states = network.to(torch.float64)
@@ -271,9 +274,12 @@ class JointPlanner:
             predict_time=predict_time, last_stamp_ns=newest, rate=online.rate,
             age=(int(now_ns) - newest) / NS_PER_S, warm_started=warm_started,
             solver=result.summary(), reason='joint plan' if not stopped else
-            f'solver fell back: {result.reason}', network_states_urdf=network_urdf)
+            (f'solver fell back: {result.reason}' if result.fell_back
+             else f'no progress within the budget: {result.reason}'),
+            network_states_urdf=network_urdf)
         return RobotPlan(stamps, q, positions, yaws, prediction, min_distance,
                          min_distance >= self.config.safety_distance, stopped, goal_error,
                          solve_time, predict_time, warm_started, result.summary(),
-                         result.reason if stopped else '')
+                         (result.reason if result.fell_back
+                          else f'no progress within the budget: {result.reason}') if stopped else '')
 

@@ -285,6 +285,11 @@ class PredictorNode(Node):
         self.plan_errors = 0
         self.rejected = {'joint_states': 0, 'odom': 0, 'robot_goal': 0, 'goal': 0}
         self.invalid_robot_messages = 0
+        self.human_model_changes = 0
+        self.robot_goals = 0          # goal changes (re-sent identical goals not counted)
+        self.robot_goal_clears = 0
+        self.scene_updates = 0
+        self.started_ns = self.get_clock().now().nanoseconds
         self._plan_status = 'no plan yet'
         self._scene = MarkerScene(frame_id=self.fixed_frame)
 
@@ -411,6 +416,7 @@ class PredictorNode(Node):
                                     f'{self._online.human.name}: {err}')
             return
         self._online.set_human(human)
+        self.human_model_changes += 1
         self.get_logger().info(f'human model from robot_description: {human.name}')
 
     def _on_goal(self, msg: PointStamped) -> None:
@@ -456,9 +462,21 @@ class PredictorNode(Node):
     def _on_robot_goal(self, msg: PoseStamped) -> None:
         if self._planner is None:
             return
+        position = msg.pose.position
+        if all(math.isnan(v) for v in (position.x, position.y, position.z)):
+            # An all-NaN position clears the goal (as a NaN /human/goal does): no
+            # more plans, and one stopping plan so a controller does not go on
+            # following the last one.
+            if self._planner.set_goal(None):
+                self.robot_goal_clears += 1
+                self.get_logger().info('robot goal cleared')
+                self._publish_stop(self.get_clock().now().nanoseconds)
+                self._plan_status = 'no robot goal (cleared)'
+            return
         try:
             pose = pose_stamped_to_pose(msg, self.fixed_frame)
             if self._planner.set_goal(pose.position):
+                self.robot_goals += 1
                 self.get_logger().info(f'robot goal ({pose.position[0]:.2f}, '
                                        f'{pose.position[1]:.2f})')
         except FrameMismatchError as err:
@@ -471,6 +489,7 @@ class PredictorNode(Node):
     def _on_obstacles(self, msg: MarkerArray) -> None:
         scene = self._scene.update(msg)
         self._online.set_scene(scene)
+        self.scene_updates += 1
         if self._scene.skipped:
             self.get_logger().warning('obstacle markers skipped: ' + '; '.join(self._scene.skipped),
                                       throttle_duration_sec=LOG_THROTTLE_S)
@@ -671,6 +690,12 @@ class PredictorNode(Node):
             'errors': self.errors,
             'horizon': self._online.horizon,
             'optimise': self._online.optimise,
+            'human_model': self._online.human.name,
+            'human_model_changes': self.human_model_changes,
+            'obstacles': len(self._scene.scene),
+            'scene_updates': self.scene_updates,
+            'started_ns': self.started_ns,
+            'uptime_s': f'{(now_ns - self.started_ns) / 1e9:.1f}',
         }
         if latest is not None:
             values.update({
@@ -705,6 +730,7 @@ class PredictorNode(Node):
                   'stops': self._planner.stops, 'invalid_robot_messages': self.invalid_robot_messages,
                   'rejected_odom': self.rejected['odom'],
                   'rejected_robot_goal': self.rejected['robot_goal'],
+                  'robot_goals': self.robot_goals, 'robot_goal_clears': self.robot_goal_clears,
                   'has_goal': self._planner.goal is not None,
                   'has_state': self._planner.state is not None}
         level = DiagnosticStatus.OK

@@ -41,7 +41,7 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
                '--out', str(out), '--hold-out-style', style, '--augment', augment,
                '--max-steps', str(args.steps), '--hidden', '256', '--layers', '3',
                '--batch', '64', '--lr', '1e-3', '--epochs', '1000', '--still-start',
-               '--val-every', str(max(args.steps // 4, 1)), '--seed', '0', '--device', 'cpu',
+               '--val-every', str(args.steps), '--seed', '0', '--device', 'cpu',
                '--threads', str(args.threads), '--no-progress']
     if last.exists():
         command += ['--resume', str(last)]

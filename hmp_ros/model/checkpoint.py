@@ -5,7 +5,8 @@ Format: one safetensors file. Its tensors are the network weights
 (``optimizer.<param>.<key>``). Its metadata holds
 
 * ``hmp_ros``: the configuration as JSON -- ``format_version``, the state
-  layout (``state_names`` = :data:`hmp_ros.skeleton.STATE_NAMES`),
+  layout (``state_names`` = :data:`hmp_ros.skeleton.STATE_NAMES`), the
+  ``state_convention`` (:data:`STATE_CONVENTION`: what a zero joint angle means),
   ``representation`` (``'expmap'``), ``rate`` (Hz), the ``observed`` and
   ``predicted`` window lengths trained on, the ``network`` (hidden, layers,
   velocity_skip), the ``normalization`` statistics, ``training`` information
@@ -40,6 +41,11 @@ from .normalization import Normalization
 FORMAT_VERSION = 1
 METADATA_KEY = 'hmp_ros'
 REPRESENTATION = 'expmap'
+# Joint angles are zero at the human model's zero pose and bones carry no twist
+# (hmp_ros.retarget). Checkpoints without the field were trained on the earlier
+# states (angles taken from each capture's local frames) and would be fed
+# states they never saw.
+STATE_CONVENTION = 'model-zero/minimal-rotation'
 
 
 class CheckpointError(ValueError):
@@ -61,6 +67,7 @@ class ModelSpec:
             'format_version': FORMAT_VERSION,
             'state_names': list(STATE_NAMES),
             'representation': REPRESENTATION,
+            'state_convention': STATE_CONVENTION,
             'rate': float(self.rate),
             'observed': int(self.observed),
             'predicted': int(self.predicted),
@@ -238,6 +245,12 @@ def _parse_spec(path: Path, config: Dict[str, Any]) -> ModelSpec:
     rep = config.get('representation')
     _require(rep == REPRESENTATION, path,
              f'representation {rep!r}, expected {REPRESENTATION!r}')
+    convention = config.get('state_convention')
+    old = "joint angles from each capture's local frames, hmp_ros before the subject-independent state"
+    _require(convention == STATE_CONVENTION, path,
+             f'trained on another state convention ({convention or old}); this code uses '
+             f'{STATE_CONVENTION!r}: retrain it (scripts/train_default.sh) on data converted '
+             f'by this version')
     rate = config.get('rate')
     _require(isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0, path,
              f'invalid rate {rate!r}')

@@ -50,9 +50,22 @@ class SolveResult:
     terms: Dict[str, float] = field(default_factory=dict)
     aux: Dict[str, torch.Tensor] = field(default_factory=dict)
 
+    @property
+    def no_progress(self) -> bool:
+        """The budget ran out before the first step: the variables are just the start
+        point, never checked against this cycle's costs (treat like a fallback)."""
+        return (not self.fell_back and self.iterations == 0
+                and self.status in ('time_budget', 'max_evaluations', 'max_iterations'))
+
+    @property
+    def failed(self) -> bool:
+        """Fell back (non-finite values, an error) or made no progress."""
+        return self.fell_back or self.no_progress
+
     def summary(self) -> Dict[str, Any]:
         """JSON-friendly fields (no tensors)."""
         return {'status': self.status, 'iterations': self.iterations, 'evaluations': self.evaluations,
+                'no_progress': self.no_progress,
                 'wall_time': self.wall_time, 'cost_initial': self.cost_initial,
                 'cost_final': self.cost_final, 'fell_back': self.fell_back, 'reason': self.reason,
                 'terms': dict(self.terms)}

@@ -65,3 +65,16 @@ def test_a_shipped_bag_is_the_converters_output_of_its_source(tmp_path):
     np.testing.assert_array_equal(fresh.stamps_ns, shipped.stamps_ns)
     np.testing.assert_allclose(fresh.states, shipped.states, atol=1e-9)
     assert fresh.urdf == shipped.urdf
+
+
+@pytest.mark.parametrize('bag', shipped_walking_bags(), ids=lambda p: p.stem)
+def test_each_shipped_bag_reproduces_the_captures_key_joints(bag, tmp_path):
+    """The subject-independent retargeting loses nothing: ≤ 1 mm from the capture."""
+    from hmp_ros.bvh import read_bvh
+    from hmp_ros.retarget import capture_key_points
+
+    [bvh] = shared_data.extract(content_of(bag.stem), [f'data/{bag.stem}.bvh'], tmp_path)
+    recording = read_human_bag(bag)
+    points = HumanModel.from_urdf_string(recording.urdf).key_points(recording.states)
+    error = np.linalg.norm(points - capture_key_points(read_bvh(bvh)), axis=-1)
+    assert error.max() < 0.001

@@ -111,6 +111,9 @@ def test_mismatched_layout_representation_or_shape_is_refused(saved):
     with pytest.raises(CheckpointError, match='representation'):
         load_checkpoint(edit_config(path, 'euler.safetensors',
                                     lambda c: c.update(representation='euler')))
+    # A model of the earlier state convention (no field) would be fed states it never saw.
+    with pytest.raises(CheckpointError, match='another state convention.*retrain'):
+        load_checkpoint(edit_config(path, 'old.safetensors', lambda c: c.pop('state_convention')))
     with pytest.raises(CheckpointError, match='shape'):
         load_checkpoint(edit_config(path, 'wide.safetensors',
                                     lambda c: c['network'].update(hidden=32)))
