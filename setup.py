@@ -74,7 +74,7 @@ setup(
         # ros-jazzy-pinocchio without pip metadata, and pip must not install
         # a second copy over it.
         'pinocchio': ['pin'],
-        'dev': ['pytest'],
+        'dev': ['pytest', 'hypothesis'],
     },
     zip_safe=False,
     entry_points={

@@ -44,10 +44,13 @@ frames (in order, within ``max_gap`` and the speed limits of each other):
   history before then (a single frame stamped far in the past or future,
   then the stream goes on) puts it back and discards the new one (counted
   as ``resets_undone``);
-- ``CONFIRM_FRAMES`` consecutive too-fast states that are consistent with
-  each other (a tracker that re-identified someone, or an absurd state that
-  became the newest one after a reset) start the history afresh from them
-  (counted as a reset). Isolated too-fast states never do.
+- too-fast states are kept in a few short chains of states consistent with
+  each other (:data:`MAX_CHAINS`, the least recently extended one given up
+  first); a chain of ``CONFIRM_FRAMES`` starts the history afresh from it
+  (counted as a reset): a tracker that re-identified someone, or the newest
+  buffered state was the absurd one (the first state after a reset has
+  nothing to be checked against). An accepted state drops the chains, so
+  isolated too-fast states never do this.
 
 Valid streams never meet either case, so their history is unchanged.
 
@@ -96,6 +99,9 @@ MAX_BUFFERED = 4096
 # Consistent frames that settle a jump (see the module doc): 0.1 s at 30 Hz,
 # more than a glitch repeats, few enough that a real jump costs little.
 CONFIRM_FRAMES = 3
+# Chains of too-fast states followed at once: the real stream and a few
+# interleaved bad ones.
+MAX_CHAINS = 4
 # Stamps must be a ROS time (builtin_interfaces/Time: int32 seconds).
 MIN_STAMP_NS = -(2**31) * NS_PER_S
 MAX_STAMP_NS = 2**31 * NS_PER_S - 1
@@ -177,8 +183,9 @@ class _Track:
     goal: Optional[np.ndarray] = None
     goal_index: int = KEY_POINT_INDEX['rWrist']
     stash: Optional[_Stash] = None     # the history before a reset not yet confirmed
-    # Consecutive too-fast states consistent with each other, oldest first.
-    candidates: List[Tuple[int, np.ndarray]] = field(default_factory=list)
+    # Chains of too-fast (stamp, state), each consistent in itself; the
+    # most recently extended chain last.
+    chains: List[List[Tuple[int, np.ndarray]]] = field(default_factory=list)
     last_drop: str = ''
 
     def clear(self) -> None:
@@ -427,7 +434,8 @@ class OnlinePredictor:
     def _continues(self, stamp0: int, state0: np.ndarray, stamp: int, state: np.ndarray) -> bool:
         """``stamp, state`` can follow ``stamp0, state0`` in one stream."""
         return (0 < stamp - stamp0 <= self.max_gap_ns
-                and self._too_fast(stamp0, state0, stamp, state) is None)
+                and limits.within_speed_limits(stamp - stamp0, state0, state,
+                                               self.max_base_speed, self.max_joint_speed))
 
     def _add(self, stamp: int, state: np.ndarray, person: str) -> bool:
         track = self._track(person)
@@ -459,7 +467,7 @@ class OnlinePredictor:
         track.stamps.append(stamp)
         track.states.append(state.copy())
         track.accepted += 1
-        track.candidates.clear()
+        track.chains.clear()
         if track.stash is not None and len(track.stamps) >= CONFIRM_FRAMES:
             track.stash = None   # the new history is confirmed
         # Keep one sample before the window start (interpolation needs it), one spare
@@ -471,15 +479,16 @@ class OnlinePredictor:
             track.states.popleft()
 
     def _restart(self, track: _Track) -> None:
-        """Start the history afresh; a confirmed one is set aside (see the module doc)."""
-        if track.stash is None and len(track.stamps) >= CONFIRM_FRAMES:
+        """Start the history afresh, the old one set aside unless one already is
+        (then the old one is a jump not confirmed: it is discarded)."""
+        if track.stash is None and track.stamps:
             track.stash = _Stash(track.stamps, track.states, track.warm, track.warm_stamp)
             track.stamps, track.states = _buffer(), _buffer()
             track.warm = WarmStart(self.config.warm_start_shift)
             track.warm_stamp = None
-        else:   # an unconfirmed history (or too short to be one) is discarded
+        else:   # the jump before was not confirmed: its few states are discarded
             track.clear()
-        track.candidates.clear()
+        track.chains.clear()
         track.resets += 1
 
     def _undo_reset(self, track: _Track) -> None:
@@ -489,7 +498,7 @@ class OnlinePredictor:
         track.stamps, track.states = stash.stamps, stash.states
         track.warm, track.warm_stamp = stash.warm, stash.warm_stamp
         track.stash = None
-        track.candidates.clear()
+        track.chains.clear()
         track.resets_undone += 1
         track.last_drop = (f'{dropped} state(s) after a jump in time discarded: the stream went on '
                            f'from {track.stamps[-1]} ns')
@@ -497,19 +506,26 @@ class OnlinePredictor:
     def _drop_too_fast(self, track: _Track, stamp: int, state: np.ndarray, why: str) -> bool:
         track.too_fast += 1
         track.last_drop = f'state stamped {stamp} ns is too fast for a person: {why}'
-        chain = track.candidates
-        if chain and not self._continues(chain[-1][0], chain[-1][1], stamp, state):
-            chain.clear()
+        chains = track.chains
+        for i in range(len(chains) - 1, -1, -1):
+            last_stamp, last_state = chains[i][-1]
+            if self._continues(last_stamp, last_state, stamp, state):
+                chain = chains.pop(i)
+                break
+        else:
+            chain = []
         chain.append((stamp, state.copy()))
+        chains.append(chain)
+        if len(chains) > MAX_CHAINS:
+            chains.pop(0)
         if len(chain) < CONFIRM_FRAMES:
             return False
         # Consistent among themselves: the person is really there now.
-        frames = list(chain)
         track.clear()
         track.stash = None
         track.resets += 1
-        for s, x in frames:
-            self._append(track, s, x)
+        for chain_stamp, chain_state in chain:
+            self._append(track, chain_stamp, chain_state)
         return True
 
     def ready(self, person: str = DEFAULT_PERSON) -> bool:

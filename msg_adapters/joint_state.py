@@ -6,6 +6,7 @@ from typing import Any, Sequence, Tuple
 
 import numpy as np
 
+from hmp_ros.limits import STATE_BOUNDS, out_of_bounds, value_bounds
 from hmp_ros.skeleton import STATE_NAMES
 from msg_adapters.construct import make_message
 from msg_adapters.time import ns_to_stamp_fields, stamp_to_ns
@@ -55,7 +56,9 @@ def joint_state_to_array(
 
     The message may list the joints in any order. Raises ``ValueError`` when
     it is empty, has duplicate, missing or extra names, a different number of
-    positions than names, or non-finite positions.
+    positions than names, non-finite positions, or positions beyond the
+    physical limits of :mod:`hmp_ros.limits` (``value_bounds``: 1e3 m for the
+    base translation, 2 pi for a human joint angle, 1e3 for any other joint).
     """
     msg_names = [str(n) for n in msg.name]
     positions = np.asarray(msg.position, dtype=np.float64)
@@ -73,6 +76,15 @@ def joint_state_to_array(
     if bad.any():
         bad_names = [wanted[i] for i in np.flatnonzero(bad)]
         raise ValueError(f'JointState has non-finite positions for {_quote(bad_names)}')
+    bounds = STATE_BOUNDS if wanted == list(STATE_NAMES) else value_bounds(wanted)
+    beyond = out_of_bounds(positions, bounds)
+    if beyond.size:
+        shown = ', '.join(f'{wanted[i]} = {positions[i]:.3g} (|x| <= {bounds[i]:.3g})'
+                          for i in beyond[:_MAX_LISTED])
+        rest = beyond.size - _MAX_LISTED
+        raise ValueError(
+            f'JointState has positions beyond the physical limits of hmp_ros.limits for '
+            f'{beyond.size} joints: {shown}' + (f' and {rest} more' if rest > 0 else ''))
     return stamp_to_ns(msg.header.stamp), positions
 
 

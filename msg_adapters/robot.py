@@ -19,11 +19,16 @@ from typing import Any, Dict, Sequence, Tuple
 
 import numpy as np
 
+from hmp_ros.limits import MAX_BASE_POSITION
 from msg_adapters.construct import make_message
 from msg_adapters.time import ns_to_stamp_fields, stamp_to_ns
 
 # A quaternion shorter than this cannot be normalised into a rotation.
 MIN_QUATERNION_NORM = 1e-6
+# An incoming orientation must be a unit quaternion up to this much on its
+# squared norm (tf2's tolerance for transforms): anything further off is a
+# corrupt or hand-made value, not float rounding.
+QUATERNION_NORM_TOLERANCE = 1e-2
 
 
 class FrameMismatchError(ValueError):
@@ -117,15 +122,30 @@ def check_frame(frame_id: str, fixed_frame: str, what: str = 'message') -> None:
 
 
 def _pose_from_fields(pose: Any, what: str) -> Tuple[np.ndarray, float]:
-    """Position (3,) and yaw of a geometry_msgs/Pose-like object."""
+    """Position (3,) and yaw of a geometry_msgs/Pose-like object.
+
+    Refuses non-finite values, a position beyond
+    :data:`hmp_ros.limits.MAX_BASE_POSITION` on any axis and an orientation
+    that is not a unit quaternion (see :data:`QUATERNION_NORM_TOLERANCE`).
+    """
     p, o = pose.position, pose.orientation
     position = np.array([float(p.x), float(p.y), float(p.z)], dtype=np.float64)
     if not np.isfinite(position).all():
         raise ValueError(f'{what}: position {position.tolist()} is not finite')
+    if np.abs(position).max() > MAX_BASE_POSITION:
+        raise ValueError(f'{what}: position {position.tolist()} is beyond the physical limit '
+                         f'of {MAX_BASE_POSITION:g} m from the origin on an axis '
+                         '(hmp_ros.limits.MAX_BASE_POSITION)')
+    q = [float(o.x), float(o.y), float(o.z), float(o.w)]
     try:
-        yaw = quaternion_to_yaw(float(o.x), float(o.y), float(o.z), float(o.w))
+        yaw = quaternion_to_yaw(*q)
     except ValueError as err:
         raise ValueError(f'{what}: orientation: {err}') from None
+    norm2 = sum(v * v for v in q)
+    if abs(norm2 - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ValueError(f'{what}: orientation: quaternion (x, y, z, w) = {q} has norm '
+                         f'{math.sqrt(norm2):.3g}: not a unit quaternion '
+                         f'(|norm^2 - 1| <= {QUATERNION_NORM_TOLERANCE:g})')
     return position, yaw
 
 
@@ -133,8 +153,9 @@ def odometry_to_pose(msg: Any, fixed_frame: str) -> StampedPose:
     """The pose of a ``nav_msgs/Odometry`` (``pose.pose``) in ``fixed_frame``.
 
     Raises :class:`FrameMismatchError` when ``header.frame_id`` is not
-    ``fixed_frame`` and ``ValueError`` for a zero stamp, a non-finite position
-    or an unusable orientation. Twist and covariances are not read.
+    ``fixed_frame`` and ``ValueError`` for a zero stamp, a non-finite or absurd
+    position or an orientation that is not a unit quaternion. Twist and
+    covariances are not read.
     """
     check_frame(msg.header.frame_id, fixed_frame, 'Odometry')
     stamp_ns = stamp_to_ns(msg.header.stamp)
