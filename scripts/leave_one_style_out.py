@@ -3,6 +3,7 @@
 
     scripts/leave_one_style_out.py                       # both configurations, all styles
     scripts/leave_one_style_out.py --config full=all --steps 400 --style elderly
+    scripts/leave_one_style_out.py --config fullskip=all+skip     # + --velocity-skip
 
 Each fold trains ``hmp train --hold-out-style STYLE`` for the same number of
 steps (so configurations compare at equal length), then forecasts the held-out
@@ -37,12 +38,16 @@ DEFAULT_CONFIGS = ('rotation=none', 'full=all')
 
 def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
     last = last_checkpoint_path(out)
+    skip = augment.endswith('+skip')
+    augment = augment[:-len('+skip')] if skip else augment
     command = [sys.executable, '-m', 'hmp_ros.cli', 'train', '--data', str(args.data),
                '--out', str(out), '--hold-out-style', style, '--augment', augment,
                '--max-steps', str(args.steps), '--hidden', '256', '--layers', '3',
                '--batch', '64', '--lr', '1e-3', '--epochs', '1000', '--still-start',
                '--val-every', str(args.steps), '--seed', '0', '--device', 'cpu',
                '--threads', str(args.threads), '--no-progress']
+    if skip:
+        command.append('--velocity-skip')
     if last.exists():
         command += ['--resume', str(last)]
     print(f'[{name}/{style}] training {args.steps} steps'
@@ -93,7 +98,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--data', type=Path, default=ROOT.parent / 'shared/data/bandai-namco-2')
     parser.add_argument('--config', action='append', default=[], metavar='NAME=AUGMENT',
-                        help=f'configuration(s) to compare (default {", ".join(DEFAULT_CONFIGS)})')
+                        help=f'configuration(s) to compare (default {", ".join(DEFAULT_CONFIGS)}); '
+                             'AUGMENT is an --augment list, +skip adds --velocity-skip')
     parser.add_argument('--style', action='append', default=[], help='only these styles')
     parser.add_argument('--steps', type=int, default=400, help='training steps per fold (400)')
     parser.add_argument('--threads', type=int, default=1, help='torch threads per fold (1)')

@@ -359,7 +359,8 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
             'joint_cycles': len(joint.cycle_ms), 'joint_clips': joint.clips,
             'joint_references': len(joint_refs), 'joint_cost_ratios': len(joint_ratios),
         },
-        'predict_batched_ms': {str(p): percentiles(run.batched_ms) for p, run in predict.items()},
+        'predict_sequential_ms': {str(p): percentiles(run.sequential_ms)
+                                  for p, run in predict.items()},
         'goal_solver': base.solver.method,
         'goal_solve_ms': goal_solve,
         'goal_predict_ms': percentiles(goal.predict_ms),
@@ -432,10 +433,10 @@ def _notes(s: BenchSettings, report, source, goal_clips, competitor_pid) -> List
     notes += [
         f"predict: 1/4/8 person ids fed the same walk clip, person p {s.person_offset} x p "
         f"frames ahead, at 30 Hz with the clip's stamps; a cycle (one per frame once the first "
-        f"second is buffered) = the wall time of OnlinePredictor.step (optimise off) for every "
-        f"person; cycles {c['predict_1']} / {c['predict_4']} / {c['predict_8']} from "
-        f"{c['predict_clips']} clips; details.predict_batched_ms: the same histories in one "
-        f"batched network call",
+        f"second is buffered) = the wall time of one OnlinePredictor.predict_people (optimise "
+        f"off: every person's whole prediction in one batched pass); cycles {c['predict_1']} / "
+        f"{c['predict_4']} / {c['predict_8']} from {c['predict_clips']} clips; "
+        f"details.predict_sequential_ms: OnlinePredictor.step for one person after another",
         f"goal_cycle: OptimizationConfig.default() (solver {d['goal_solver']}) "
         f"with wall_time {s.budget:g} s per cycle, warm-started as online; per-cycle time = "
         f"predict_time + solve_time; goal = the true goal key point (the raising wrist) at "

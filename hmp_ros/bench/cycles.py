@@ -4,7 +4,8 @@ Every cycle runs the project's online code as a node would: frames are fed
 to an :class:`~hmp_ros.online.OnlinePredictor` with their stamps, one frame
 per cycle, and the times are those the online code measures itself
 (``Prediction.predict_time`` / ``solve_time``, ``RobotPlan``'s), or, for the
-prediction-only cycles, the wall time of the ``step`` calls of all people.
+prediction-only cycles, the wall time of one ``predict_people`` call (the
+core's cycle for several people: every ready person in one batched pass).
 
 The reference solves rebuild, for a subsample of the cycles, the exact
 problem the online solver had (same history, same rollout, same costs; built
@@ -53,8 +54,8 @@ def _start_points(human: HumanModel, history: np.ndarray, dtype) -> torch.Tensor
 @dataclass
 class PredictRun:
     people: int
-    cycle_ms: List[float] = field(default_factory=list)     # step() of every person
-    batched_ms: List[float] = field(default_factory=list)   # one batched predict of all (extra)
+    cycle_ms: List[float] = field(default_factory=list)     # predict_people() of everyone
+    sequential_ms: List[float] = field(default_factory=list)   # step() per person (extra)
     clips: int = 0
 
 
@@ -64,8 +65,9 @@ def predict_cycles(predictor: MotionPredictor, clips: Sequence[Clip], people: in
     """``people`` person ids fed the same clip, person p ``p * offset`` frames ahead.
 
     A cycle (one per frame once every history spans the network's second) is
-    ``step`` for every person in turn; its time is their total wall time.
-    Also timed, as an extra: all the histories in one batched network call.
+    one :meth:`OnlinePredictor.predict_people` of all of them (whole
+    predictions: states, key points, stamps). Also timed, as an extra:
+    ``step`` for every person in turn.
     """
     run = PredictRun(people)
     ids = [f'person{p}' for p in range(people)]
@@ -84,14 +86,13 @@ def predict_cycles(predictor: MotionPredictor, clips: Sequence[Clip], people: in
             if not online.ready(ids[0]):
                 continue
             start = time.perf_counter()
+            predictions = online.predict_people(ids)
+            run.cycle_ms.append((time.perf_counter() - start) * 1e3)
+            assert len(predictions) == people
+            start = time.perf_counter()
             for pid in ids:
                 online.step(person=pid)
-            run.cycle_ms.append((time.perf_counter() - start) * 1e3)
-            start = time.perf_counter()
-            history = np.stack([state_layout.urdf_to_expmap(online.history(pid)[1], time_axis=0)
-                                for pid in ids])
-            predictor.predict(history, horizon)
-            run.batched_ms.append((time.perf_counter() - start) * 1e3)
+            run.sequential_ms.append((time.perf_counter() - start) * 1e3)
             done += 1
             if done >= per_clip:
                 break
