@@ -11,7 +11,9 @@ any other name is a regular rosbag2 directory with ``metadata.yaml``.
 
 from __future__ import annotations
 
+import logging
 import os
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -19,17 +21,20 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from hmp_ros.safe_io import one_line
 from hmp_ros.skeleton import STATE_DIM, STATE_NAMES
 from msg_adapters.joint_state import array_to_joint_state, joint_state_to_array
 
 JOINT_STATES_TOPIC = '/human/joint_states'
 ROBOT_DESCRIPTION_TOPIC = '/human/robot_description'
 FRAME_ID = 'world'
+# The model a bag without a description is read with (hmp_ros.kinematics.HumanModel.default).
+DEFAULT_HUMAN_MODEL = 'default_human'
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STRING_TYPE = 'std_msgs/msg/String'
@@ -39,6 +44,7 @@ _FILE_SUFFIX = {'mcap': '.mcap', 'sqlite3': '.db3'}
 _SUFFIX_STORAGE = {suffix: name for name, suffix in _FILE_SUFFIX.items()}
 
 PathLike = Union[str, os.PathLike]
+logger = logging.getLogger(__name__)
 
 
 class HumanBagError(ValueError):
@@ -56,6 +62,15 @@ class HumanRecording:
 
     def __len__(self) -> int:
         return int(self.stamps_ns.shape[0])
+
+    @property
+    def human_model(self) -> str:
+        """The name of the human model the recording is read with: its URDF's
+        robot name, or :data:`DEFAULT_HUMAN_MODEL` when the bag has none."""
+        if self.urdf is None:
+            return DEFAULT_HUMAN_MODEL
+        match = re.search(r'<robot\b[^>]*\bname\s*=\s*["\']([^"\']*)["\']', self.urdf)
+        return match.group(1) if match else 'unnamed'
 
 
 def _typestore():
@@ -202,55 +217,116 @@ def _replace(src: Path, dst: Path, staging: Path) -> None:
         raise
 
 
-def read_human_bag(path: PathLike) -> HumanRecording:
+def default_model_warning(path: PathLike) -> str:
+    """The warning for a bag read without its own human description."""
+    return (f'{path}: no {ROBOT_DESCRIPTION_TOPIC} in the bag; using the default human '
+            f'model {DEFAULT_HUMAN_MODEL!r} (the default adult, config/human.urdf), '
+            f'whose segment lengths may not be the subject\'s')
+
+
+def has_robot_description(path: PathLike) -> bool:
+    """Whether the bag carries a human description (reads its index only, not messages)."""
+    reader = AnyReader([Path(path)], default_typestore=_typestore())
+    reader.open()
+    try:
+        return any(c.topic == ROBOT_DESCRIPTION_TOPIC and c.msgtype == STRING_TYPE
+                   and c.msgcount > 0 for c in reader.connections)
+    finally:
+        reader.close()
+
+
+def _open(path: Path) -> AnyReader:
+    if path.is_dir() and not (path / 'metadata.yaml').is_file():
+        storage = sorted(p.name for p in path.iterdir() if p.suffix in _SUFFIX_STORAGE)
+        hint = (f'; read {storage[0]} on its own, or rebuild the metadata with '
+                f'`ros2 bag reindex`' if storage else '')
+        raise HumanBagError(f'{path}: not a ROS 2 bag: a bag directory needs metadata.yaml{hint}')
+    reader = AnyReader([path], default_typestore=_typestore())
+    try:
+        reader.open()
+    except Exception as err:  # rosbags raises many types (its own, YAML, sqlite, KeyError) here
+        raise HumanBagError(f'{path}: not a readable ROS 2 bag: {one_line(err)}') from None
+    return reader
+
+
+def read_human_bag(path: PathLike, *, warn: bool = True) -> HumanRecording:
     """Read a human bag (directory, ``.mcap`` or ``.db3``; either storage).
 
     Raises ``FileNotFoundError`` for a missing path and :class:`HumanBagError`
-    for a bag without usable ``/human/joint_states`` messages.
+    (one line naming the bag) for anything else that makes it unusable: not a
+    bag, truncated or corrupt, empty, ``/human/joint_states`` of another type
+    or with bad messages. A bag without ``/human/robot_description`` is read
+    (``urdf`` None: the default human model applies); with ``warn`` that is
+    logged once, on the ``hmp_ros.bag_io`` logger.
     """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f'human bag not found: {path}')
-    try:
-        reader = AnyReader([path], default_typestore=_typestore())
-        reader.open()
-    except AnyReaderError as err:
-        raise HumanBagError(f'{path}: not a readable ROS 2 bag: {err}') from err
+    reader = _open(path)
     stamps, rows, urdf = [], [], None
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
-        if topics.get(JOINT_STATES_TOPIC) != JOINT_STATE_TYPE:
-            found = ', '.join(f'{t} [{m}]' for t, m in sorted(topics.items())) or 'none'
+        if not topics:
+            raise HumanBagError(f'{path}: empty bag (no topics, no messages)')
+        found_type = topics.get(JOINT_STATES_TOPIC)
+        if found_type is not None and found_type != JOINT_STATE_TYPE:
+            raise HumanBagError(f'{path}: {JOINT_STATES_TOPIC} has type {found_type}, '
+                                f'expected {JOINT_STATE_TYPE}')
+        if found_type is None:
+            found = ', '.join(f'{t} [{m}]' for t, m in sorted(topics.items()))
             raise HumanBagError(
                 f'{path}: no {JOINT_STATES_TOPIC} topic of type {JOINT_STATE_TYPE} '
                 f'(topics found: {found})'
             )
         wanted = [c for c in reader.connections if c.topic == JOINT_STATES_TOPIC
                   or (c.topic == ROBOT_DESCRIPTION_TOPIC and c.msgtype == STRING_TYPE)]
-        for conn, logtime, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == ROBOT_DESCRIPTION_TOPIC:
-                if urdf is None:  # the first description is the recording's
-                    urdf = msg.data
-                continue
-            try:
-                stamp, row = joint_state_to_array(msg, STATE_NAMES)
-            except ValueError as err:
-                raise HumanBagError(
-                    f'{path}: bad {JOINT_STATES_TOPIC} message #{len(stamps)} '
-                    f'(logged at {logtime} ns): {err}'
-                ) from err
-            stamps.append(stamp)
-            rows.append(row)
+        try:
+            for conn, logtime, raw in reader.messages(connections=wanted):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == ROBOT_DESCRIPTION_TOPIC:
+                    if urdf is None:  # the first description is the recording's
+                        urdf = msg.data
+                    continue
+                try:
+                    stamp, row = joint_state_to_array(msg, STATE_NAMES)
+                except ValueError as err:
+                    raise HumanBagError(
+                        f'{path}: bad {JOINT_STATES_TOPIC} message #{len(stamps)} '
+                        f'(logged at {logtime} ns): {one_line(err)}'
+                    ) from None
+                stamps.append(stamp)
+                rows.append(row)
+        except HumanBagError:
+            raise
+        except Exception as err:  # noqa: BLE001 - any failure to parse the bytes is a bad file
+            # rosbags checks no checksums and raises whatever its parser hits
+            # (its own errors, struct/Unicode/Overflow, sqlite corruption).
+            raise HumanBagError(f'{path}: corrupt or truncated bag (after {len(stamps)} '
+                                f'{JOINT_STATES_TOPIC} messages): {type(err).__name__}: '
+                                f'{one_line(err)}') from None
     finally:
         reader.close()
     if not stamps:
         raise HumanBagError(f'{path}: {JOINT_STATES_TOPIC} has no messages')
+    # rosbags verifies no checksums; a damaged index silently skips messages.
+    indexed = sum(c.msgcount for c in wanted if c.topic == JOINT_STATES_TOPIC)
+    if indexed != len(stamps):
+        raise HumanBagError(f'{path}: corrupt bag: its index lists {indexed} '
+                            f'{JOINT_STATES_TOPIC} messages but {len(stamps)} were read')
     stamps_arr = np.asarray(stamps, dtype=np.int64)
     # Header stamps, not log times, define the motion; recorders may log out of order.
     order = np.argsort(stamps_arr, kind='stable')
+    stamps_arr = stamps_arr[order]
+    repeated = np.flatnonzero(np.diff(stamps_arr) == 0)
+    if repeated.size:
+        # Two states at one instant make no motion (and no replay schedule).
+        raise HumanBagError(f'{path}: {repeated.size} {JOINT_STATES_TOPIC} messages repeat an '
+                            f'earlier header stamp (first: {stamps_arr[repeated[0]]} ns); a '
+                            f'recording needs one state per stamp')
+    if urdf is None and warn:
+        logger.warning(default_model_warning(path))
     return HumanRecording(
-        stamps_ns=stamps_arr[order],
+        stamps_ns=stamps_arr,
         states=np.stack(rows)[order].astype(np.float64),
         urdf=urdf,
         path=path,

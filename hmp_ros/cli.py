@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 from typing import List, Optional
 
 COMMANDS = {
@@ -23,6 +24,35 @@ COMMANDS = {
 
 class CommandError(Exception):
     """An expected failure: printed as one line, exit code 1."""
+
+
+# Errors of bad input files that any command may meet (a bag, a checkpoint, a
+# YAML file): printed as one line with exit code 1 like CommandError. Named,
+# not imported, so that `hmp --help` loads none of them (torch, rosbags).
+_INPUT_ERRORS = (
+    ('hmp_ros.bag_io', 'HumanBagError'),
+    ('hmp_ros.dataset', 'DataError'),
+    ('hmp_ros.model.checkpoint', 'CheckpointError'),
+    ('hmp_ros.optim.config', 'ConfigError'),
+    ('hmp_ros.scene.loader', 'SceneError'),
+    ('hmp_ros.safe_io', 'YamlFileError'),
+    ('hmp_ros.bvh', 'BvhError'),
+)
+
+
+def _input_errors() -> tuple:
+    """The classes of :data:`_INPUT_ERRORS` whose modules are loaded (only
+    those can have raised), plus OSError (its message names the file)."""
+    found = [getattr(sys.modules[module], name, None) for module, name in _INPUT_ERRORS
+             if module in sys.modules]
+    return (CommandError, OSError, *(c for c in found if isinstance(c, type)))
+
+
+def _one_line(exc: BaseException) -> str:
+    import re
+
+    text = re.sub(r'\s+', ' ', str(exc)).strip()
+    return text or type(exc).__name__
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,15 +75,50 @@ def main(argv: Optional[List[str]] = None) -> int:
         module.configure(sub_parser)
     args = parser.parse_args(argv)
     module = importlib.import_module(args._module)
+    created = _missing_dirs(getattr(args, 'out', None))
+    code = 1
     try:
-        return int(module.run(args) or 0)
-    except CommandError as exc:
-        print(f'hmp {args.command}: error: {exc}', file=sys.stderr)
+        code = int(module.run(args) or 0)
+        return code
+    except Exception as exc:
+        if not isinstance(exc, _input_errors()):
+            raise  # a bug, not a bad input: keep the traceback
+        print(f'hmp {args.command}: error: {_one_line(exc)}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f'hmp {args.command}: interrupted', file=sys.stderr)
-        return 130
+        code = 130
+        return code
+    finally:
+        if code != 0:
+            _remove_empty(created)
+
+
+def _missing_dirs(out) -> List[Path]:
+    """``out`` and its ancestors that do not exist yet, deepest first."""
+    if out is None:
+        return []
+    missing = []
+    for path in (Path(out).absolute(), *Path(out).absolute().parents):
+        if path.exists() or path.is_symlink():
+            break
+        missing.append(path)
+    return missing
+
+
+def _remove_empty(dirs: List[Path]) -> None:
+    """Remove the directories a failed command created and left empty: a
+    failure leaves nothing behind, not even an empty --out."""
+    for path in dirs:
+        try:
+            if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
+                path.rmdir()
+        except OSError:
+            pass   # gone already, or not ours to remove
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # `python -m hmp_ros.cli` runs this file as __main__; the commands raise
+    # hmp_ros.cli.CommandError, so run the main of that module, not this copy's.
+    from hmp_ros.cli import main as _main
+    sys.exit(_main())

@@ -15,7 +15,10 @@ table. The scoring is :class:`hmp_ros.live_evaluation.LiveEvaluation`.
 
 from __future__ import annotations
 
+import math
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional
@@ -24,6 +27,11 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    ParameterException,
+    ParameterUninitializedException,
+)
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from nav_msgs.msg import Path as PathMsg
@@ -36,9 +44,11 @@ from hmp_ros.bag_io import (
     JOINT_STATES_TOPIC,
     ROBOT_DESCRIPTION_TOPIC,
     HumanBagError,
+    default_model_warning,
     read_human_bag,
 )
 from hmp_ros.replay import ReplaySchedule
+from hmp_ros.safe_io import one_line, staged_directory
 from hmp_ros.skeleton import STATE_NAMES
 from msg_adapters.joint_state import array_to_joint_state
 from msg_adapters.path import path_to_arrays
@@ -67,72 +77,105 @@ class BagPlayerError(RuntimeError):
     """The node cannot start (bad parameters or bag)."""
 
 
+_TYPE_NAMES = {ParameterType.PARAMETER_STRING: 'a string',
+               ParameterType.PARAMETER_DOUBLE: 'a double',
+               ParameterType.PARAMETER_BOOL: 'true or false',
+               ParameterType.PARAMETER_INTEGER: 'an integer',
+               ParameterType.PARAMETER_DOUBLE_ARRAY: 'a list of doubles'}
+
+# (name, default, type, description); all read-only, checked by _check_parameters.
+_PARAMETERS = (
+    ('bag', '', ParameterType.PARAMETER_STRING,
+     'Human bag to replay (rosbag2 directory, .mcap or .db3 file). Required.'),
+    ('rate_scale', 1.0, ParameterType.PARAMETER_DOUBLE,
+     'Playback speed relative to the recording (2.0 = twice as fast); > 0.'),
+    ('loop', False, ParameterType.PARAMETER_BOOL,
+     'Restart at the end; stamps keep increasing across loops.'),
+    ('wait_for_subscribers', 0, ParameterType.PARAMETER_INTEGER,
+     'Hold playback until this many joint state subscribers are matched; >= 0.'),
+    ('evaluate', False, ParameterType.PARAMETER_BOOL,
+     'Score the predictor\'s trajectories and robot plans against the bag '
+     'and write a report at the end (needs loop:=false).'),
+    ('report', '', ParameterType.PARAMETER_STRING,
+     'Directory for report.json and plots (evaluate:=true); '
+     f'empty: ./{DEFAULT_REPORT_DIR}.'),
+    ('horizons_ms', list(DEFAULT_HORIZONS_MS), ParameterType.PARAMETER_DOUBLE_ARRAY,
+     'Scored prediction horizons in milliseconds (as hmp evaluate); each > 0.'),
+    ('robot_radius', DEFAULT_ROBOT_RADIUS, ParameterType.PARAMETER_DOUBLE,
+     'Robot body radius (m) subtracted from its plan\'s distance to the person; >= 0.'),
+    ('safety_distance', DEFAULT_SAFETY_DISTANCE, ParameterType.PARAMETER_DOUBLE,
+     'A plan that comes closer than this (m, robot surface to the '
+     'person\'s true key points) counts as a collision; >= 0.'),
+    ('evaluate_grace_s', 2.0, ParameterType.PARAMETER_DOUBLE,
+     'Seconds to wait after the last frame for the last predictions; >= 0.'),
+)
+
+
+def _check_parameters(param) -> None:
+    """Refuse out-of-range values at start-up, naming the parameter. The
+    parameters are read-only, so descriptor ranges (checked by rclpy only when
+    a value is set) would add nothing to this."""
+    if not param('bag'):
+        raise BagPlayerError("parameter 'bag' is required (--ros-args -p bag:=PATH)")
+    rate = param('rate_scale')
+    if not (math.isfinite(rate) and rate > 0):
+        raise BagPlayerError(f"parameter 'rate_scale' must be a positive number, got {rate!r}")
+    if param('wait_for_subscribers') < 0:
+        raise BagPlayerError(f"parameter 'wait_for_subscribers' must be >= 0, got "
+                             f"{param('wait_for_subscribers')}")
+    for name in ('robot_radius', 'safety_distance', 'evaluate_grace_s'):
+        value = param(name)
+        if not (math.isfinite(value) and value >= 0):
+            raise BagPlayerError(f'parameter {name!r} must be a number >= 0, got {value!r}')
+    horizons = list(param('horizons_ms'))
+    if not horizons or not all(math.isfinite(h) and h > 0 for h in horizons):
+        raise BagPlayerError(f"parameter 'horizons_ms' must be a non-empty list of positive "
+                             f"milliseconds, got {horizons!r}")
+
+
+def _check_writable_dir(path: Path) -> None:
+    """``path`` is, or can be created as, a directory this process can write."""
+    if path.exists() and not path.is_dir():
+        raise BagPlayerError(f'report directory {path} exists and is not a directory')
+    ancestor = path
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    try:
+        # A real write where the staged report will be made (os.access says
+        # yes to root and knows nothing of read-only or virtual file systems).
+        os.rmdir(tempfile.mkdtemp(prefix='.hmp_probe.', dir=ancestor))
+    except OSError as err:
+        raise BagPlayerError(f'report directory {path} cannot be written: '
+                             f'{one_line(err)}') from None
+
+
 class BagPlayer(Node):
     """Publishes a recorded human on ``/human/joint_states`` at its recorded timing."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('hmp_bag_player', **node_kwargs)
-        self.declare_parameter('bag', '', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING,
-            description='Human bag to replay (rosbag2 directory, .mcap or .db3 file). Required.',
-            read_only=True,
-        ))
-        self.declare_parameter('rate_scale', 1.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='Playback speed relative to the recording (2.0 = twice as fast).',
-            read_only=True,
-        ))
-        self.declare_parameter('loop', False, ParameterDescriptor(
-            type=ParameterType.PARAMETER_BOOL,
-            description='Restart at the end; stamps keep increasing across loops.',
-            read_only=True,
-        ))
-        self.declare_parameter('wait_for_subscribers', 0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER,
-            description='Hold playback until this many joint state subscribers are matched.',
-            read_only=True,
-        ))
+        for name, default, ptype, description in _PARAMETERS:
+            try:
+                self.declare_parameter(name, default, ParameterDescriptor(
+                    type=ptype, description=description, read_only=True))
+            except ParameterException as err:
+                # rclpy's own message is a traceback away from the user: say
+                # which parameter wants what, in one line.
+                raise BagPlayerError(self._parameter_error(name, ptype, err)) from None
 
-        self.declare_parameter('evaluate', False, ParameterDescriptor(
-            type=ParameterType.PARAMETER_BOOL,
-            description='Score the predictor\'s trajectories and robot plans against the bag '
-                        'and write a report at the end (needs loop:=false).',
-            read_only=True,
-        ))
-        self.declare_parameter('report', '', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING,
-            description='Directory for report.json and plots (evaluate:=true); '
-                        f'empty: ./{DEFAULT_REPORT_DIR}.',
-            read_only=True,
-        ))
-        self.declare_parameter('horizons_ms', list(DEFAULT_HORIZONS_MS), ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-            description='Scored prediction horizons in milliseconds (as hmp evaluate).',
-            read_only=True,
-        ))
-        self.declare_parameter('robot_radius', DEFAULT_ROBOT_RADIUS, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='Robot body radius (m) subtracted from its plan\'s distance to the person.',
-            read_only=True,
-        ))
-        self.declare_parameter('safety_distance', DEFAULT_SAFETY_DISTANCE, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='A plan that comes closer than this (m, robot surface to the '
-                        'person\'s true key points) counts as a collision.',
-            read_only=True,
-        ))
-        self.declare_parameter('evaluate_grace_s', 2.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='Seconds to wait after the last frame for the last predictions.',
-            read_only=True,
-        ))
+        def param(name: str):
+            try:
+                return self.get_parameter(name).value
+            except ParameterUninitializedException:
+                # `-p horizons_ms:=[]`: an empty list has no type in ROS.
+                raise BagPlayerError(f'parameter {name!r} has no value (an empty list is '
+                                     'untyped in ROS; give at least one element)') from None
 
-        param = lambda name: self.get_parameter(name).value  # noqa: E731
+        _check_parameters(param)
         bag = param('bag')
-        if not bag:
-            raise BagPlayerError("parameter 'bag' is required (--ros-args -p bag:=PATH)")
         try:
-            self._recording = read_human_bag(bag)
+            # The default-model warning goes to this node's log instead (below).
+            self._recording = read_human_bag(bag, warn=False)
             self._schedule = ReplaySchedule(
                 self._recording.stamps_ns,
                 rate_scale=param('rate_scale'),
@@ -140,7 +183,7 @@ class BagPlayer(Node):
             )
         except (FileNotFoundError, HumanBagError, ValueError) as err:
             raise BagPlayerError(str(err)) from err
-        self._wait_for = max(0, int(param('wait_for_subscribers')))
+        self._wait_for = int(param('wait_for_subscribers'))
         self._bag = bag
         self._evaluation = None  # a hmp_ros.live_evaluation.LiveEvaluation when evaluating
         self.report: Optional[Dict[str, Any]] = None
@@ -160,6 +203,10 @@ class BagPlayer(Node):
                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
         if self._recording.urdf is not None:
             self._description_pub.publish(String(data=self._recording.urdf))
+        else:
+            # Nothing is published for it: the bag has no description, and
+            # subscribers fall back to their own default as the scoring does.
+            self.get_logger().warning(default_model_warning(bag))
 
         # Steady clock: playback speed must not follow use_sim_time or wall jumps.
         self._clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -169,6 +216,18 @@ class BagPlayer(Node):
             f'replaying {len(self._recording)} states from {bag} '
             f'at x{self._schedule.rate_scale:g}{" (looping)" if self._schedule.loop else ""}')
 
+    def _parameter_error(self, name: str, ptype: int, err: ParameterException) -> str:
+        if isinstance(err, InvalidParameterTypeException):
+            given = getattr(self, '_parameter_overrides', {}).get(name)  # rclpy's, private
+            if given is None:
+                return f'parameter {name!r} must be {_TYPE_NAMES[ptype]}: {one_line(err)}'
+            value = given.value
+            hint = (f' (write {float(value)!r})' if ptype == ParameterType.PARAMETER_DOUBLE
+                    and isinstance(value, int) and not isinstance(value, bool) else '')
+            return (f'parameter {name!r} must be {_TYPE_NAMES[ptype]}, got '
+                    f'{type(value).__name__} {value!r}{hint}')
+        return f'parameter {name!r}: {one_line(err)}'
+
     def _setup_evaluation(self, param) -> None:
         from hmp_ros.live_evaluation import LiveEvaluation
 
@@ -176,8 +235,6 @@ class BagPlayer(Node):
             raise BagPlayerError('evaluate:=true needs loop:=false (looped stamps are not in '
                                  'the bag)')
         grace = float(param('evaluate_grace_s'))
-        if not grace >= 0.0:
-            raise BagPlayerError(f'evaluate_grace_s must be >= 0, got {grace}')
         self._grace_ns = int(round(grace * 1e9))
         try:
             self._evaluation = LiveEvaluation.from_recording(
@@ -185,8 +242,9 @@ class BagPlayer(Node):
                 robot_radius=float(param('robot_radius')),
                 safety_distance=float(param('safety_distance')), frame_id=FRAME_ID)
         except ValueError as err:
-            raise BagPlayerError(f'cannot evaluate: {err}') from err
+            raise BagPlayerError(f'{self._bag}: cannot evaluate: {one_line(err)}') from err
         self.report_dir = Path(param('report') or DEFAULT_REPORT_DIR).resolve()
+        _check_writable_dir(self.report_dir)   # fail now, not after the whole replay
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC,
                                  lambda msg: self._on_trajectory(msg, False), qos)
@@ -268,11 +326,18 @@ class BagPlayer(Node):
         report['live'].update({'bag': str(self._bag), 'rate_scale': self._schedule.rate_scale,
                                'grace_s': self._grace_ns / 1e9,
                                'invalid_messages': self.invalid_messages})
+        # Which body the truth's key points come from (issue 9: a bag without
+        # a description is scored with the default one, and its errors shift).
+        report['human_model'] = {'model': self._recording.human_model,
+                                 'default': self._recording.urdf is None}
         try:
-            written = write_report(report, self.report_dir)
+            # Staged: a failure while writing leaves no partial report.
+            with staged_directory(self.report_dir) as staging:
+                staged = write_report(report, staging)
+            written = [self.report_dir / p.relative_to(staging) for p in staged]
         except OSError as err:
-            raise BagPlayerError(f'cannot write the report into {self.report_dir}: {err}') \
-                from err
+            raise BagPlayerError(f'cannot write the report into {self.report_dir}: '
+                                 f'{one_line(err)}') from err
         print(f'\nreplay of {self._bag}: error [m] by horizon, {report["n_windows"]} windows')
         print(format_table(report))
         print(format_live(report), flush=True)

@@ -44,11 +44,18 @@ def _bag_path(out: Path, storage: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.rate is not None and not args.rate > 0:
-        raise CommandError('--rate must be positive')
+    import math
+
+    from ..safe_io import one_line
+
+    if args.rate is not None and not (args.rate > 0 and math.isfinite(args.rate)):
+        raise CommandError(f'--rate must be a positive number of Hz, got {args.rate:g}')
     if not args.input.exists():
         raise CommandError(f'{args.input}: no such file or directory')
     if args.input.is_dir():
+        if args.out.exists() and not args.out.is_dir():
+            raise CommandError(f'{args.out}: exists and is not a directory (a directory '
+                               'input needs a directory --out)')
         jobs: List[Tuple[Path, Path]] = [
             (bvh, args.out / (bvh.stem + _SUFFIX[args.storage]))
             for bvh in sorted(args.input.rglob('*.bvh'))]
@@ -58,17 +65,23 @@ def run(args: argparse.Namespace) -> int:
         jobs = [(args.input, _bag_path(args.out, args.storage))]
 
     iterator = jobs
+    report = lambda line: print(line, file=sys.stderr)  # noqa: E731
     if len(jobs) > 1:
         from tqdm import tqdm
         iterator = tqdm(jobs, desc='converting', unit='file', file=sys.stderr)
+        # Around the progress bar, so that each error stays one whole line.
+        report = lambda line: tqdm.write(line, file=sys.stderr)  # noqa: E731
+    # A failed file leaves no bag (write_human_bag is atomic) and, as the run
+    # then fails, hmp_ros.cli removes an --out directory left empty.
     failures = 0
     for bvh, bag in iterator:
         try:
             written = convert_file(bvh, bag, args.storage, args.rate, args.overwrite)
         except (ValueError, OSError) as exc:
             failures += 1
-            message = str(exc) if str(bvh) in str(exc) else f'{bvh}: {exc}'
-            print(f'hmp convert: error: {message}', file=sys.stderr)
+            message = one_line(exc)
+            message = message if str(bvh) in message else f'{bvh}: {message}'
+            report(f'hmp convert: error: {message}')
             continue
         if len(jobs) == 1:
             print(f'wrote {written}')

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ..cli import CommandError
@@ -23,13 +24,15 @@ def run(args: argparse.Namespace) -> int:
     from ..kinematics import HumanModel
     from ..synth import synthesize_stamped
 
-    if not (args.seconds > 0 and args.rate > 0):
-        raise CommandError('--seconds and --rate must be positive')
+    if not (0 < args.seconds < math.inf and 0 < args.rate < math.inf):
+        raise CommandError(f'--seconds and --rate must be positive numbers, got '
+                           f'{args.seconds:g} and {args.rate:g}')
     stamps, states = synthesize_stamped(args.seconds, args.seed, args.rate)
     try:
         path = write_human_bag(args.out, stamps, states, HumanModel.default().to_urdf(),
                                args.storage, overwrite=args.overwrite)
     except (OSError, ValueError) as exc:
-        raise CommandError(f'{args.out}: {exc}') from exc
+        message = str(exc) if str(args.out) in str(exc) else f'{args.out}: {exc}'
+        raise CommandError(message) from exc
     print(f'wrote {path}: {len(states)} states, {args.seconds:g} s at {args.rate:g} Hz')
     return 0

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
-import yaml
+
+from hmp_ros.safe_io import YamlFileError, load_yaml, one_line
 
 from .costs import HUMAN_ROBOT_FORMS, SMOOTHNESS_VARIANTS
 
@@ -84,17 +86,23 @@ class OptimizationConfig:
     @classmethod
     def from_dict(cls, data: Optional[Mapping[str, Any]], source: str = 'optimization config'
                   ) -> 'OptimizationConfig':
-        return _build(cls, data or {}, source)
+        # Only a missing document means the defaults; [] or 0 is a mistake.
+        return _build(cls, {} if data is None else data, source)
 
     @classmethod
     def from_yaml(cls, path: Union[str, Path]) -> 'OptimizationConfig':
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text())
+            text = path.read_text(encoding='utf-8')
         except OSError as exc:
-            raise ConfigError(f'cannot read {path}: {exc}') from exc
-        except yaml.YAMLError as exc:
-            raise ConfigError(f'{path}: not valid YAML: {exc}') from exc
+            raise ConfigError(f'cannot read {path}: {one_line(exc)}') from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f'{path}: not a YAML text file (byte {exc.start} is not '
+                              'UTF-8)') from None
+        try:
+            data = load_yaml(text, str(path))   # yaml.safe_load; duplicate keys refused
+        except YamlFileError as exc:
+            raise ConfigError(str(exc)) from None
         return cls.from_dict(data, str(path))
 
     @classmethod
@@ -128,7 +136,7 @@ def _build(cls, data: Mapping[str, Any], where: str):
         key = f'{where}: {name}'
         nested = {'weights': Weights, 'human_robot': HumanRobotConfig, 'solver': SolverConfig}
         if cls is OptimizationConfig and name in nested:
-            values[name] = _build(nested[name], value or {}, key)
+            values[name] = _build(nested[name], {} if value is None else value, key)
         else:
             values[name] = _check(cls, name, value, key)
     return cls(**values)
@@ -136,7 +144,11 @@ def _build(cls, data: Mapping[str, Any], where: str):
 
 def _number(value, key, positive=False, nonnegative=False, integer=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f'{key} must be a number, got {value!r}')
+        hint = ''
+        # YAML 1.1 reads 1e-3 as a string; 1.0e-3 is a number.
+        if isinstance(value, str) and re.fullmatch(r'\s*[-+]?\d+[eE][-+]?\d+\s*', value):
+            hint = ' (a string: YAML needs a decimal point in exponents, e.g. 1.0e-3)'
+        raise ConfigError(f'{key} must be a number, got {value!r}{hint}')
     if not math.isfinite(value):
         raise ConfigError(f'{key} must be finite, got {value!r}')
     if integer and int(value) != value:

@@ -24,6 +24,8 @@ from typing import Any, Mapping, Union
 
 import yaml
 
+from hmp_ros.safe_io import YamlFileError, load_yaml, one_line
+
 from .primitives import PRIMITIVE_TYPES, Primitive, Scene, quaternion_to_matrix, rpy_to_matrix
 
 _SHAPE_KEYS = {'sphere': ('radius',), 'box': ('size',), 'cylinder': ('radius', 'length'),
@@ -93,14 +95,17 @@ def scene_from_dict(data: Mapping[str, Any], source: str = 'scene') -> Scene:
     dups = sorted({n for n in names if names.count(n) > 1})
     if dups:
         raise SceneError(f'{source}: duplicate obstacle names {dups}')
-    return Scene(primitives, frame_id=str(data.get('frame_id', 'world')))
+    frame_id = data.get('frame_id', 'world')
+    if not isinstance(frame_id, str) or not frame_id:
+        raise SceneError(f'{source}: frame_id must be a non-empty string, got {frame_id!r}')
+    return Scene(primitives, frame_id=frame_id)
 
 
 def scene_from_yaml_string(text: str, source: str = 'scene') -> Scene:
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SceneError(f'{source}: not valid YAML: {exc}') from exc
+        data = load_yaml(text, source)   # yaml.safe_load; duplicate keys refused
+    except YamlFileError as exc:
+        raise SceneError(str(exc)) from None
     return scene_from_dict(data, source)
 
 
@@ -108,9 +113,12 @@ def load_scene(path: Union[str, Path]) -> Scene:
     """Read a scene YAML file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding='utf-8')
     except OSError as exc:
-        raise SceneError(f'cannot read scene file {path}: {exc}') from exc
+        raise SceneError(f'cannot read scene file {path}: {one_line(exc)}') from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f'{path}: not a YAML text file (byte {exc.start} is not UTF-8)') \
+            from None
     return scene_from_yaml_string(text, source=str(path))
 
 
