@@ -52,10 +52,11 @@ class SolveResult:
 
     @property
     def no_progress(self) -> bool:
-        """The budget ran out before the first step: the variables are just the start
-        point, never checked against this cycle's costs (treat like a fallback)."""
-        return (not self.fell_back and self.iterations == 0
-                and self.status in ('time_budget', 'max_evaluations', 'max_iterations'))
+        """A budget ran out before the first iteration: the variables are just the
+        start point (treat like a fallback). Gauss-Newton always completes its first
+        step; a step it rejects leaves the start point, whose cost it did evaluate."""
+        budget = self.status in ('time_budget', 'max_evaluations', 'max_iterations')
+        return not self.fell_back and budget and self.iterations == 0
 
     @property
     def failed(self) -> bool:
@@ -171,6 +172,8 @@ def solve(objective: Callable[[Variables], Any], init: Mapping[str, torch.Tensor
         status, reason = stop.status, stop.reason
     state = optimizer.state[optimizer.param_groups[0]['params'][0]]
     iterations = int(state.get('n_iter', 0))
+    if status in ('time_budget', 'max_evaluations'):
+        iterations = max(iterations - 1, 0)   # stopped inside an iteration: not completed
     cost_initial = first_value[0]
     if not records and status is None:  # pragma: no cover - LBFGS always evaluates once
         status, reason = 'fallback', 'no evaluation'

@@ -115,3 +115,31 @@ def test_an_arm_plans_its_end_effector_towards_the_goal(recording):
     start_error = np.linalg.norm(arm.positions(q0)[0] - goal)
     assert plan.goal_error < 0.25 * start_error
     np.testing.assert_allclose(plan.positions[-1], arm.positions(plan.q[-1])[0])
+
+
+def test_no_progress_within_the_budget_gives_the_network_and_a_stopping_plan(recording):
+    """A budget that ends before any step lowers the cost is a failure, not a plan:
+    the person is the network's own prediction and the robot stays where it is."""
+    config = OptimizationConfig.default().with_solver(method='lbfgs', wall_time=1e-6)
+    planner = planner_for(recording, config)
+    now = feed(planner, recording, 40)
+    online = planner.online
+    online.optimise = True
+    online.set_goal(online.human.key_points(recording.states[70:71])[0, 2])    # right wrist
+    prediction = online.step(now)
+    assert prediction.fell_back and not prediction.optimised
+    assert prediction.reason.startswith('no progress within the budget')
+    np.testing.assert_allclose(prediction.states_urdf, prediction.network_states_urdf)
+    assert prediction.solver['no_progress']
+
+    planner.set_goal([3.0, 1.0])
+    q0 = planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3)
+    planner.set_state(now, q0)
+    plan = planner.plan(now)
+    assert plan.stopped and 'no progress' in plan.reason
+    np.testing.assert_array_equal(plan.q, np.repeat(q0[None], len(plan.q), 0))
+    # With a budget it can work in, the same cycle plans.
+    good = planner_for(recording)
+    good.set_goal([3.0, 1.0])
+    good.set_state(feed(good, recording, 40), q0)
+    assert not good.plan(now).stopped
