@@ -55,7 +55,7 @@ from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -154,78 +154,78 @@ class PredictorNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('hmp_predictor', **node_kwargs)
-        self.declare_parameter('model_path', _default_model(), ParameterDescriptor(
+        self._declare('model_path', _default_model(), ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='Motion network checkpoint (.safetensors); default: the shipped model.',
             read_only=True))
-        self.declare_parameter('horizon', DEFAULT_HORIZON, ParameterDescriptor(
+        self._declare('horizon', DEFAULT_HORIZON, ParameterDescriptor(
             type=ParameterType.PARAMETER_INTEGER,
             description='Predicted frames at the model rate (30 = 1 s at 30 Hz).',
             integer_range=[IntegerRange(from_value=1, to_value=MAX_HORIZON, step=1)],
             read_only=True))
-        self.declare_parameter('rate_hz', 10.0, ParameterDescriptor(
+        self._declare('rate_hz', 10.0, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE,
             description='Predictions per second (a cycle is skipped when no new state came).',
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=200.0, step=0.0)],
             read_only=True))
-        self.declare_parameter('optimise', False, ParameterDescriptor(
+        self._declare('optimise', False, ParameterDescriptor(
             type=ParameterType.PARAMETER_BOOL,
             description='Bend predictions toward /human/goal and away from /scene/obstacles.',
             read_only=True))
-        self.declare_parameter('goal_key_point', 'rWrist', ParameterDescriptor(
+        self._declare('goal_key_point', 'rWrist', ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description=f'Key point that /human/goal is for: one of {", ".join(KEY_POINTS)}.',
             read_only=True))
-        self.declare_parameter('config', _default_config(), ParameterDescriptor(
+        self._declare('config', _default_config(), ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='Optimisation settings (YAML); empty: built-in defaults.',
             read_only=True))
-        self.declare_parameter('solve_time_budget', 0.0, ParameterDescriptor(
+        self._declare('solve_time_budget', 0.0, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE,
             description='Seconds per solve; 0: the config\'s solver.wall_time, or half a '
                         'cycle if that is null.',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0, step=0.0)],
             read_only=True))
-        self.declare_parameter('device', 'cpu', ParameterDescriptor(
+        self._declare('device', 'cpu', ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description="Torch device of the network ('cpu', 'cuda', 'cuda:1', ...).",
             read_only=True))
-        self.declare_parameter('fixed_frame', FRAME_ID, ParameterDescriptor(
+        self._declare('fixed_frame', FRAME_ID, ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='Frame of every input and output (on a robot usually map or odom).',
             read_only=True))
-        self.declare_parameter('plan', True, ParameterDescriptor(
+        self._declare('plan', True, ParameterDescriptor(
             type=ParameterType.PARAMETER_BOOL,
             description='Plan the robot when /robot/goal and /odom are there.',
             read_only=True))
-        self.declare_parameter('plan_rate_hz', 10.0, ParameterDescriptor(
+        self._declare('plan_rate_hz', 10.0, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE,
             description='Robot plans per second.',
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)],
             read_only=True))
-        self.declare_parameter('plan_horizon', DEFAULT_PLAN_HORIZON, ParameterDescriptor(
+        self._declare('plan_horizon', DEFAULT_PLAN_HORIZON, ParameterDescriptor(
             type=ParameterType.PARAMETER_INTEGER,
             description='Planned steps at the model rate (60 = 2 s at 30 Hz).',
             integer_range=[IntegerRange(from_value=2, to_value=240, step=1)],
             read_only=True))
-        self.declare_parameter('robot_urdf', _default_robot(), ParameterDescriptor(
+        self._declare('robot_urdf', _default_robot(), ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='Robot URDF (file); default: the planar mobile base of config/.',
             read_only=True))
-        self.declare_parameter('robot_frame', '', ParameterDescriptor(
+        self._declare('robot_frame', '', ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='Robot frame the goal is for; empty: the URDF\'s first collision link.',
             read_only=True))
-        self.declare_parameter('odom_timeout', DEFAULT_STATE_TIMEOUT, ParameterDescriptor(
+        self._declare('odom_timeout', DEFAULT_STATE_TIMEOUT, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE,
             description='Seconds after which the last /odom is too old to plan from.',
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0, step=0.0)],
             read_only=True))
-        self.declare_parameter('solver', 'gauss_newton', ParameterDescriptor(
+        self._declare('solver', 'gauss_newton', ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description=f'Optimiser: one of {", ".join(SOLVER_METHODS)} (lbfgs: the reference).',
             read_only=True))
-        self.declare_parameter('threads', 1, ParameterDescriptor(
+        self._declare('threads', 1, ParameterDescriptor(
             type=ParameterType.PARAMETER_INTEGER,
             description='Torch intra-op threads (1: steady cycle times beside other processes).',
             integer_range=[IntegerRange(from_value=1, to_value=64, step=1)],
@@ -241,7 +241,9 @@ class PredictorNode(Node):
         try:
             predictor = MotionPredictor.from_checkpoint(model_path, device=param('device'))
         except (ValueError, RuntimeError, OSError) as err:
-            raise PredictorNodeError(f'cannot load model {model_path}: {err}') from err
+            text = str(err)
+            raise PredictorNodeError(text if model_path in text
+                                     else f'cannot load model {model_path}: {text}') from err
         rate_hz = float(param('rate_hz'))
         self.threads = int(param('threads'))
         self._thread_state = threading.local()
@@ -286,6 +288,7 @@ class PredictorNode(Node):
         self.rejected = {'joint_states': 0, 'odom': 0, 'robot_goal': 0, 'goal': 0}
         self.invalid_robot_messages = 0
         self.human_model_changes = 0
+        self._default_model_warned = False
         self.robot_goals = 0          # goal changes (re-sent identical goals not counted)
         self.robot_goal_clears = 0
         self.scene_updates = 0
@@ -340,6 +343,25 @@ class PredictorNode(Node):
             f'{1 / rate_hz:.3g} s with {model_path}'
             + (f' (optimising, {config.solver.wall_time:.3g} s per solve)'
                if self._online.optimise else ''))
+
+    def _declare(self, name: str, default, descriptor: ParameterDescriptor) -> None:
+        """declare_parameter, with a wrong type or an out-of-range value as one line."""
+        try:
+            self.declare_parameter(name, default, descriptor)
+        except ParameterException as err:
+            given = getattr(self, '_parameter_overrides', {}).get(name)  # rclpy's, private
+            value = None if given is None else given.value
+            hint = ''
+            if (descriptor.type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int)
+                    and not isinstance(value, bool)):
+                hint = f' (write {float(value)!r})'
+            wanted = {ParameterType.PARAMETER_DOUBLE: 'a double',
+                      ParameterType.PARAMETER_INTEGER: 'an integer',
+                      ParameterType.PARAMETER_BOOL: 'a bool',
+                      ParameterType.PARAMETER_STRING: 'a string'}.get(descriptor.type, 'valid')
+            detail = ' '.join(str(err).split())
+            raise PredictorNodeError(f'parameter {name!r} must be {wanted} in its range, got '
+                                     f'{value!r}{hint}: {detail}') from None
 
     @property
     def online(self) -> OnlinePredictor:
@@ -543,6 +565,14 @@ class PredictorNode(Node):
         if not self._online.ready():
             self._publish_diagnostics(now, None, 'waiting for history')
             return
+        if self.human_model_changes == 0 and not self._default_model_warned:
+            # A stream without its URDF (e.g. `ros2 bag record /human/joint_states`)
+            # is predicted with the default adult: say so once, it shifts key points.
+            self._default_model_warned = True
+            self.get_logger().warning(
+                f'no {ROBOT_DESCRIPTION_TOPIC} received: using the default human model '
+                f"'{self._online.human.name}' (the spec's adult); publish the subject's URDF "
+                'there for its own segment lengths')
         newest = self._online.last_stamp()
         if newest == self._last_predicted:
             self._publish_diagnostics(now, None, 'no new state since the last prediction')
@@ -691,6 +721,7 @@ class PredictorNode(Node):
             'horizon': self._online.horizon,
             'optimise': self._online.optimise,
             'human_model': self._online.human.name,
+            'human_model_default': self.human_model_changes == 0,
             'human_model_changes': self.human_model_changes,
             'obstacles': len(self._scene.scene),
             'scene_updates': self.scene_updates,

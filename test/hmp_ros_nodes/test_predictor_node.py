@@ -13,7 +13,6 @@ import pytest
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
-from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -191,6 +190,8 @@ def test_publishes_predicted_trajectory_key_points_and_diagnostics(context, chec
         assert key in diag
     assert diag['fell_back'] == 'false' and diag['invalid_messages'] == '0'
     assert float(diag['predict_time_ms']) > 0
+    # No /human/robot_description came: the default adult, flagged.
+    assert diag['human_model'] == 'default_human' and diag['human_model_default'] == 'true'
 
 
 def test_bad_messages_do_not_kill_the_node(context, checkpoint, motion):
@@ -239,6 +240,7 @@ def test_goal_optimisation_and_robot_description(context, checkpoint, motion):
         diag = run.harness.last_diagnostic_values()
         prediction = run.node.last_prediction
     assert run.node.online.human.name == 'tall'
+    assert diag['human_model'] == 'tall' and diag['human_model_default'] == 'false'
     assert len(run.node.online.scene) == 1
     assert prediction.optimised and diag['optimised'] == 'true' and 'solver_status' in diag
     assert float(diag['solve_time_ms']) > 0
@@ -250,16 +252,20 @@ def test_startup_errors(context, checkpoint, tmp_path):
             Parameter('model_path', value=str(tmp_path / 'missing.safetensors'))])
     broken = tmp_path / 'broken.safetensors'
     broken.write_bytes(b'not a checkpoint')
-    with pytest.raises(PredictorNodeError, match='cannot load model'):
+    with pytest.raises(PredictorNodeError, match='broken.safetensors') as err:
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(broken))])
+    assert str(err.value).count('broken.safetensors') == 1   # the path once, not twice
     with pytest.raises(PredictorNodeError, match='key point'):
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)),
             Parameter('goal_key_point', value='nose')])
-    with pytest.raises(InvalidParameterValueException):
+    with pytest.raises(PredictorNodeError, match="'horizon' must be an integer in its range"):
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)), Parameter('horizon', value=121)])
+    with pytest.raises(PredictorNodeError, match=r"'rate_hz' must be a double.*write 10\.0"):
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(checkpoint)), Parameter('rate_hz', value=10)])
 
 
 def test_main_exits_nonzero_without_a_model(tmp_path):
