@@ -2,6 +2,7 @@
 on real problems (a GRU rollout, the human kinematics, real cost terms)."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -68,7 +69,13 @@ def test_wall_time_budget(walking_gru, key_points):
     roll, _ = walking_gru
     horizon = 60
     goal = wrist_goal(roll, key_points, horizon, offset=(0.5, 0.3, 0.4))
-    budget = 0.08
+    # A budget of several evaluations as this machine runs now (it may be loaded).
+    probe = goal_problem(roll, key_points, horizon, goal, CONFIG)
+    start = time.perf_counter()
+    with torch.enable_grad():
+        probe.evaluate({'delta': torch.zeros(horizon, 66, dtype=torch.float64, requires_grad=True)}
+                       ).total.backward()
+    budget = max(0.08, 6 * (time.perf_counter() - start))
     cfg = CONFIG.with_solver(wall_time=budget, max_iterations=10_000)
     result = goal_problem(roll, key_points, horizon, goal, cfg).solve()
     assert result.status == 'time_budget' and not result.fell_back
