@@ -37,22 +37,31 @@ stamp that is not integer nanoseconds of a ROS time) raise ``ValueError``.
 
 One bad frame must not cost the history, and a real jump must not be
 refused forever; both are settled by :data:`CONFIRM_FRAMES` consistent
-frames (in order, within ``max_gap`` and the speed limits of each other):
+frames (in order, within ``max_gap`` and the speed limits of each other).
+A history of fewer is young:
 
-- after a reset by a gap, the previous history is kept aside until the new
-  one has ``CONFIRM_FRAMES`` states. A state that continues the previous
-  history before then (a single frame stamped far in the past or future,
-  then the stream goes on) puts it back and discards the new one (counted
-  as ``resets_undone``);
+- after a reset by a gap, the previous history is set aside (with those of
+  further resets, :data:`MAX_SET_ASIDE`, the shortest given up first) while
+  the new one is young. A state that does not continue the new history but
+  continues one set aside (a single frame stamped far in the past or
+  future, then the stream goes on) brings that one back, the new one set
+  aside in its place (counted as ``resets_undone``); one as old as a
+  history set aside is a duplicate or out of order as it would be there;
 - too-fast states are kept in a few short chains of states consistent with
   each other (:data:`MAX_CHAINS`, the least recently extended one given up
   first); a chain of ``CONFIRM_FRAMES`` starts the history afresh from it
   (counted as a reset): a tracker that re-identified someone, or the newest
   buffered state was the absurd one (the first state after a reset has
-  nothing to be checked against). An accepted state drops the chains, so
-  isolated too-fast states never do this.
+  nothing to be checked against);
+- a state that continues a young history and also a longer history set
+  aside, or a chain at least as long (newer, so the closer check), joins
+  that one instead: far enough in time from a lone absurd state, a real one
+  passes the speed check again (a joint flipped by pi is caught only
+  within 60 ms at 50 rad/s).
 
-Valid streams never meet either case, so their history is unchanged.
+An accepted state drops the chains, so isolated too-fast states never
+start a history. A valid stream meets none of these cases: its history is
+what it was without them.
 
 Threads: input (:meth:`add`, the setters) and :meth:`step` may run in
 different threads (a node's subscriptions and its compute timer); the
@@ -102,6 +111,9 @@ CONFIRM_FRAMES = 3
 # Chains of too-fast states followed at once: the real stream and a few
 # interleaved bad ones.
 MAX_CHAINS = 4
+# Histories set aside by resets not yet confirmed: the real one and a few
+# jumps of a glitching clock.
+MAX_SET_ASIDE = 3
 # Stamps must be a ROS time (builtin_interfaces/Time: int32 seconds).
 MIN_STAMP_NS = -(2**31) * NS_PER_S
 MAX_STAMP_NS = 2**31 * NS_PER_S - 1
@@ -156,7 +168,7 @@ def _buffer() -> Deque:
 
 
 @dataclass
-class _Stash:
+class _History:
     """A history set aside by a reset, until the new history is confirmed."""
 
     stamps: Deque[int]
@@ -182,17 +194,12 @@ class _Track:
     warm_stamp: Optional[int] = None   # newest stamp of the cycle the warm start came from
     goal: Optional[np.ndarray] = None
     goal_index: int = KEY_POINT_INDEX['rWrist']
-    stash: Optional[_Stash] = None     # the history before a reset not yet confirmed
+    # Histories replaced by resets since the current one was confirmed.
+    set_aside: List[_History] = field(default_factory=list)
     # Chains of too-fast (stamp, state), each consistent in itself; the
     # most recently extended chain last.
     chains: List[List[Tuple[int, np.ndarray]]] = field(default_factory=list)
     last_drop: str = ''
-
-    def clear(self) -> None:
-        self.stamps.clear()
-        self.states.clear()
-        self.warm.reset()
-        self.warm_stamp = None
 
     def counters(self) -> Dict[str, int]:
         return {'received': self.received, 'accepted': self.accepted,
@@ -440,11 +447,23 @@ class OnlinePredictor:
     def _add(self, stamp: int, state: np.ndarray, person: str) -> bool:
         track = self._track(person)
         track.received += 1
-        stash = track.stash
-        if stash is not None and self._continues(stash.stamps[-1], stash.states[-1], stamp, state):
-            self._undo_reset(track)
-        if track.stamps:
-            newest = track.stamps[-1]
+        if track.stamps and self._continues(track.stamps[-1], track.states[-1], stamp, state):
+            if len(track.stamps) < CONFIRM_FRAMES and self._outvoted(track, stamp, state):
+                return True
+            self._append(track, stamp, state)
+            return True
+        # Not the current history's next state: maybe one set aside by a reset goes on.
+        for i in range(len(track.set_aside) - 1, -1, -1):   # the newest first
+            old = track.set_aside[i]
+            if self._continues(old.stamps[-1], old.states[-1], stamp, state):
+                self._undo_reset(track, i)
+                self._append(track, stamp, state)
+                return True
+        # Stale against the current history or one set aside: a duplicate or late.
+        for history in [track.stamps] + [old.stamps for old in track.set_aside]:
+            if not history:
+                continue
+            newest = history[-1]
             if stamp == newest:
                 track.duplicates += 1
                 track.last_drop = f'duplicate stamp {stamp} ns'
@@ -454,22 +473,60 @@ class OnlinePredictor:
                 track.last_drop = (f'stamp {stamp} ns is {(newest - stamp) / 1e6:.3f} ms older '
                                    'than the newest state')
                 return False
-            if abs(stamp - newest) > self.max_gap_ns:
-                self._restart(track)
-            else:
+        if track.stamps:
+            newest = track.stamps[-1]
+            if 0 < stamp - newest <= self.max_gap_ns:   # in time, but too fast
                 why = self._too_fast(newest, track.states[-1], stamp, state)
-                if why is not None:
-                    return self._drop_too_fast(track, stamp, state, why)
+                return self._drop_too_fast(track, stamp, state, why)
+            # A gap: afresh, from the dropped states this one goes on from, if any
+            # (the newest state was the absurd one, and the stream is older than it).
+            chain = self._chain_continued_by(track, stamp, state)
+            self._commit(track, (chain or []) + [(stamp, state)])
+            return True
         self._append(track, stamp, state)
         return True
+
+    def _chain_continued_by(self, track: _Track, stamp: int, state: np.ndarray, longest: int = 0):
+        """The newest chain of at least ``longest`` dropped states that this one
+        continues (removed from the chains), or None."""
+        for i in range(len(track.chains) - 1, -1, -1):
+            chain = track.chains[i]
+            if len(chain) >= longest and self._continues(*chain[-1], stamp, state):
+                return track.chains.pop(i)
+        return None
+
+    def _outvoted(self, track: _Track, stamp: int, state: np.ndarray) -> bool:
+        """A state that continues a young history and also a longer history
+        set aside, or a chain of dropped states at least as long (they are
+        newer than the history: the closer check), joins that one, which
+        becomes the history. Far enough in time, a state can follow both: an
+        absurd first state, the real stream dropped after it, must not stay."""
+        for i in range(len(track.set_aside) - 1, -1, -1):
+            old = track.set_aside[i]
+            if len(old.stamps) > len(track.stamps) and \
+                    self._continues(old.stamps[-1], old.states[-1], stamp, state):
+                self._undo_reset(track, i)
+                self._append(track, stamp, state)
+                return True
+        chain = self._chain_continued_by(track, stamp, state, longest=len(track.stamps))
+        if chain is None:
+            return False
+        self._commit(track, chain + [(stamp, state)])
+        return True
+
+    def _commit(self, track: _Track, chain) -> None:
+        """Start afresh (a reset) from states consistent with each other."""
+        self._restart(track)
+        for chain_stamp, chain_state in chain:
+            self._append(track, chain_stamp, chain_state)
 
     def _append(self, track: _Track, stamp: int, state: np.ndarray) -> None:
         track.stamps.append(stamp)
         track.states.append(state.copy())
         track.accepted += 1
         track.chains.clear()
-        if track.stash is not None and len(track.stamps) >= CONFIRM_FRAMES:
-            track.stash = None   # the new history is confirmed
+        if track.set_aside and len(track.stamps) >= CONFIRM_FRAMES:
+            track.set_aside.clear()   # the current history is confirmed
         # Keep one sample before the window start (interpolation needs it), one spare
         # frame, and CATCH_UP_FRAMES more so that a late cycle can still answer the
         # frames it missed (predict_many).
@@ -478,54 +535,48 @@ class OnlinePredictor:
             track.stamps.popleft()
             track.states.popleft()
 
+    def _set_aside(self, track: _Track) -> None:
+        if not track.stamps:
+            return
+        track.set_aside.append(_History(track.stamps, track.states, track.warm,
+                                        track.warm_stamp))
+        if len(track.set_aside) > MAX_SET_ASIDE:   # the shortest goes (the oldest of those)
+            shortest = min(range(len(track.set_aside)), key=lambda i: len(track.set_aside[i].stamps))
+            del track.set_aside[shortest]
+
     def _restart(self, track: _Track) -> None:
-        """Start the history afresh, the old one set aside unless one already is
-        (then the old one is a jump not confirmed: it is discarded)."""
-        if track.stash is None and track.stamps:
-            track.stash = _Stash(track.stamps, track.states, track.warm, track.warm_stamp)
-            track.stamps, track.states = _buffer(), _buffer()
-            track.warm = WarmStart(self.config.warm_start_shift)
-            track.warm_stamp = None
-        else:   # the jump before was not confirmed: its few states are discarded
-            track.clear()
+        """Start the history afresh, the old one set aside until the new one is confirmed."""
+        self._set_aside(track)
+        track.stamps, track.states = _buffer(), _buffer()
+        track.warm = WarmStart(self.config.warm_start_shift)
+        track.warm_stamp = None
         track.chains.clear()
         track.resets += 1
 
-    def _undo_reset(self, track: _Track) -> None:
-        """The stream went on from before the last reset: back to that history."""
-        stash = track.stash
+    def _undo_reset(self, track: _Track, index: int) -> None:
+        """The stream went on from a history set aside: back to that one."""
+        old = track.set_aside.pop(index)
         dropped = len(track.stamps)
-        track.stamps, track.states = stash.stamps, stash.states
-        track.warm, track.warm_stamp = stash.warm, stash.warm_stamp
-        track.stash = None
+        self._set_aside(track)
+        track.stamps, track.states = old.stamps, old.states
+        track.warm, track.warm_stamp = old.warm, old.warm_stamp
         track.chains.clear()
         track.resets_undone += 1
-        track.last_drop = (f'{dropped} state(s) after a jump in time discarded: the stream went on '
-                           f'from {track.stamps[-1]} ns')
+        track.last_drop = (f'{dropped} state(s) after a jump in time set aside: the stream went '
+                           f'on from {track.stamps[-1]} ns')
 
     def _drop_too_fast(self, track: _Track, stamp: int, state: np.ndarray, why: str) -> bool:
         track.too_fast += 1
         track.last_drop = f'state stamped {stamp} ns is too fast for a person: {why}'
-        chains = track.chains
-        for i in range(len(chains) - 1, -1, -1):
-            last_stamp, last_state = chains[i][-1]
-            if self._continues(last_stamp, last_state, stamp, state):
-                chain = chains.pop(i)
-                break
-        else:
-            chain = []
+        chain = self._chain_continued_by(track, stamp, state) or []
         chain.append((stamp, state.copy()))
-        chains.append(chain)
-        if len(chains) > MAX_CHAINS:
-            chains.pop(0)
+        track.chains.append(chain)   # the most recently extended last
+        if len(track.chains) > MAX_CHAINS:
+            track.chains.pop(0)
         if len(chain) < CONFIRM_FRAMES:
             return False
         # Consistent among themselves: the person is really there now.
-        track.clear()
-        track.stash = None
-        track.resets += 1
-        for chain_stamp, chain_state in chain:
-            self._append(track, chain_stamp, chain_state)
+        self._commit(track, chain)
         return True
 
     def ready(self, person: str = DEFAULT_PERSON) -> bool:

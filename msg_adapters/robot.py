@@ -137,16 +137,14 @@ def _pose_from_fields(pose: Any, what: str) -> Tuple[np.ndarray, float]:
                          f'of {MAX_BASE_POSITION:g} m from the origin on an axis '
                          '(hmp_ros.limits.MAX_BASE_POSITION)')
     q = [float(o.x), float(o.y), float(o.z), float(o.w)]
-    try:
-        yaw = quaternion_to_yaw(*q)
-    except ValueError as err:
-        raise ValueError(f'{what}: orientation: {err}') from None
-    norm2 = sum(v * v for v in q)
+    if not all(math.isfinite(v) for v in q):
+        raise ValueError(f'{what}: orientation: quaternion (x, y, z, w) = {q} is not finite')
+    norm2 = sum(v * v for v in q)   # Python floats: a huge one overflows to inf, quietly
     if abs(norm2 - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ValueError(f'{what}: orientation: quaternion (x, y, z, w) = {q} has norm '
                          f'{math.sqrt(norm2):.3g}: not a unit quaternion '
                          f'(|norm^2 - 1| <= {QUATERNION_NORM_TOLERANCE:g})')
-    return position, yaw
+    return position, quaternion_to_yaw(*q)
 
 
 def odometry_to_pose(msg: Any, fixed_frame: str) -> StampedPose:

@@ -134,3 +134,27 @@ def test_time_conversion_rejects_out_of_range_and_fractions():
         ns_to_stamp_fields(2**31 * 10**9)
     with pytest.raises(ValueError, match='integer'):
         ns_to_stamp_fields(1.5)
+
+
+@pytest.mark.parametrize('index, value', [
+    (10, 1e30), (10, -1e30), (4, 2 * np.pi + 1e-9), (0, 1000.5), (2, -2e3), (65, 1e308)])
+def test_finite_but_absurd_positions_are_refused_naming_the_joint(index, value):
+    state = _state()
+    state[index] = value
+    with pytest.raises(ValueError, match=f'beyond the physical limits .*{STATE_NAMES[index]}'):
+        joint_state_to_array(_raw(STATE_NAMES, state))
+
+
+def test_the_limits_themselves_are_accepted():
+    state = _state()
+    state[:3] = [1e3, -1e3, 1e3]
+    state[3:] = 2 * np.pi * np.sign(state[3:])
+    _, positions = joint_state_to_array(_raw(STATE_NAMES, state))
+    np.testing.assert_array_equal(positions, state)
+
+
+def test_other_joints_are_bounded_by_1e3():
+    _, positions = joint_state_to_array(_raw(['x', 'yaw'], [999.0, -7.0]), names=['x', 'yaw'])
+    np.testing.assert_array_equal(positions, [999.0, -7.0])
+    with pytest.raises(ValueError, match='yaw = -1.5e\\+03'):
+        joint_state_to_array(_raw(['x', 'yaw'], [1.0, -1500.0]), names=['x', 'yaw'])

@@ -236,3 +236,39 @@ def test_default_rclpy_pose_stamped_is_refused():
         pose_stamped_to_pose(msg, 'world')
     msg.pose.orientation.w = 1.0
     assert pose_stamped_to_pose(msg, 'world').yaw == 0.0
+
+
+@pytest.mark.parametrize('axis', ['x', 'y', 'z'])
+def test_a_pose_beyond_the_physical_limit_is_refused(kind, axis):
+    msg = pose_to_odometry(odometry_cls(kind), POSE)
+    setattr(msg.pose.pose.position, axis, 1e30)
+    with pytest.raises(ValueError, match='Odometry: position .* beyond the physical limit'):
+        odometry_to_pose(msg, 'world')
+    goal = pose_to_pose_stamped(pose_stamped_cls(kind), POSE)
+    setattr(goal.pose.position, axis, -1000.5)
+    with pytest.raises(ValueError, match='PoseStamped: position .* beyond the physical limit'):
+        pose_stamped_to_pose(goal, 'world')
+
+
+@pytest.mark.parametrize('scale', [0.5, 1.2, 3.0])
+def test_a_quaternion_that_is_not_unit_is_refused(kind, scale):
+    msg = pose_to_pose_stamped(pose_stamped_cls(kind), POSE)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (scale * v for v in yaw_to_quaternion(0.4))
+    with pytest.raises(ValueError, match='orientation: .*not a unit quaternion'):
+        pose_stamped_to_pose(msg, 'world')
+
+
+def test_a_quaternion_off_by_rounding_is_accepted(kind):
+    msg = pose_to_odometry(odometry_cls(kind), POSE)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = (1.004 * v for v in yaw_to_quaternion(0.4))   # float32 and worse
+    assert odometry_to_pose(msg, 'world').yaw == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf])
+def test_a_non_finite_orientation_is_refused(kind, bad):
+    msg = pose_to_odometry(odometry_cls(kind), POSE)
+    msg.pose.pose.orientation.z = bad
+    with pytest.raises(ValueError, match='orientation: .*not finite'):
+        odometry_to_pose(msg, 'world')
