@@ -61,7 +61,9 @@ def node_parameters():
     """{name: (type name, literal default or None)} of the predictor node."""
     source = NODE.read_text(encoding='utf-8')
     parameters = {}
-    for call in calls(ast.parse(source), 'declare_parameter'):
+    tree_ = ast.parse(source)
+    # The node declares through _declare (declare_parameter with one-line errors).
+    for call in calls(tree_, 'declare_parameter') + calls(tree_, '_declare'):
         if not (call.args and isinstance(call.args[0], ast.Constant)):
             continue
         name = call.args[0].value
@@ -75,7 +77,7 @@ def node_parameters():
             kind = type(literal).__name__
         parameters[name] = (kind, literal)
     # A declaration the syntax walk did not understand must not slip through.
-    grepped = set(re.findall(r"declare_parameter\(\s*['\"](\w+)['\"]", source))
+    grepped = set(re.findall(r"(?:declare_parameter|_declare)\(\s*['\"](\w+)['\"]", source))
     assert grepped <= set(parameters), grepped - set(parameters)
     return parameters
 

@@ -80,8 +80,9 @@ def test_quick_run_figures_are_consistent(quick):
     for people in ('1', '4', '8'):
         _pair_ok(report['predict'][people])
         assert counts[f'predict_{people}'] >= 4
-    # Eight people are stepped one after the other: far more than one person's cycle.
-    assert report['predict']['8']['p50'] > 3 * report['predict']['1']['p50']
+    # Eight people in one batched pass cost less than stepping them one after the other.
+    assert report['predict']['8']['p50'] < d['predict_sequential_ms']['8']['p50']
+    assert report['predict']['8']['p50'] > report['predict']['1']['p50']
     goal = report['goal_cycle']
     _pair_ok(goal)
     assert goal['p50'] >= d['goal_solve_ms']['p50'] > 0          # predict + solve >= solve
