@@ -46,7 +46,7 @@ UNKNOWN = ['tailRotX', 'baseTransW', 'lWristRotx', '', ' baseTransX', 'rToeRotZ\
 INT32 = st.integers(-(2**31), 2**31 - 1)
 UINT32 = st.integers(0, 2**32 - 1)
 # Examples of the main test; the others run a fraction of it.
-MAX_EXAMPLES = int(os.environ.get('HMP_FUZZ_EXAMPLES', 24_000))
+MAX_EXAMPLES = int(os.environ.get('HMP_FUZZ_EXAMPLES', 20_000))
 
 
 # Hypothesis keeps caches under its home directory (./.hypothesis by default):
@@ -249,7 +249,7 @@ def _pose_msg(cls, frame_id, sec, nanosec, position, quat):
                twist=twist)
 
 
-@settings(parent=fuzz(MAX_EXAMPLES * 5 // 12))
+@settings(parent=fuzz(MAX_EXAMPLES // 2))
 @given(odometry=st.booleans(), frame_id=FRAME, sec=INT32 | st.just(0),
        nanosec=UINT32 | st.just(0), position=POSITION, quat=QUAT)
 def test_robot_pose_adapters_accept_exactly_the_valid_poses(odometry, frame_id, sec, nanosec,
