@@ -66,6 +66,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from hmp_ros.bag_io import FRAME_ID, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC
 from hmp_ros.kinematics import HumanModel
+from hmp_ros.limits import MAX_BASE_POSITION
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.online import DEFAULT_HORIZON, MAX_HORIZON, OnlinePredictor, Prediction
 from hmp_ros.optim.config import SOLVER_METHODS, OptimizationConfig
@@ -415,15 +416,12 @@ class PredictorNode(Node):
             stamp_ns, positions = joint_state_to_array(msg)
             if stamp_ns == 0:
                 raise ValueError('header.stamp is zero (unstamped state)')
-            before = self._online.stats()
             if not self._online.add(stamp_ns, positions):
-                after = self._online.stats()
+                stats = self._online.stats()
                 self.get_logger().warning(
-                    f'dropped a JointState stamped {stamp_ns} ns: '
-                    + ('duplicate stamp' if after['duplicates'] > before['duplicates']
-                       else 'older than the newest state')
-                    + f" ({after['duplicates']} duplicates, {after['out_of_order']} out of "
-                    'order so far)', throttle_duration_sec=LOG_THROTTLE_S)
+                    f'dropped a JointState stamped {stamp_ns} ns: {self._online.last_drop()} '
+                    f"({stats['duplicates']} duplicates, {stats['out_of_order']} out of order, "
+                    f"{stats['too_fast']} too fast so far)", throttle_duration_sec=LOG_THROTTLE_S)
         except (ValueError, TypeError, AttributeError) as err:
             self.invalid_messages += 1
             self.get_logger().warning(
@@ -450,6 +448,11 @@ class PredictorNode(Node):
         if not all(math.isfinite(v) for v in point):
             self._online.set_goal(None)
             self.get_logger().info('goal cleared (non-finite point)')
+            return
+        if max(abs(v) for v in point) > MAX_BASE_POSITION:
+            self.invalid_messages += 1
+            self.get_logger().warning(f'goal {point} ignored: beyond {MAX_BASE_POSITION:g} m',
+                                      throttle_duration_sec=LOG_THROTTLE_S)
             return
         self._online.set_goal(point)
 
@@ -715,7 +718,9 @@ class PredictorNode(Node):
             'invalid_messages': self.invalid_messages,
             'dropped_duplicates': stats['duplicates'],
             'dropped_out_of_order': stats['out_of_order'],
+            'dropped_too_fast': stats['too_fast'],
             'history_resets': stats['resets'],
+            'history_resets_undone': stats['resets_undone'],
             'buffered_states': stats['buffered'],
             'errors': self.errors,
             'horizon': self._online.horizon,

@@ -21,6 +21,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from hmp_ros.limits import MAX_BASE_POSITION
 from hmp_ros.scene.primitives import Box, Cylinder, Primitive, Scene, Sphere, quaternion_to_matrix
 from msg_adapters.time import ns_to_stamp_fields
 
@@ -50,6 +51,13 @@ def primitive_from_marker(marker: Any) -> Primitive:
     scale = [float(s.x), float(s.y), float(s.z)]
     if not all(math.isfinite(v) and v > 0 for v in scale):
         raise ValueError(f'marker {name}: scale must be positive, got {scale}')
+    if not all(math.isfinite(v) and abs(v) <= MAX_BASE_POSITION for v in center):
+        raise ValueError(f'marker {name}: position must be finite and within '
+                         f'{MAX_BASE_POSITION:g} m, got {center}')
+    if not all(math.isfinite(v) for v in quat):
+        raise ValueError(f'marker {name}: orientation must be finite, got {quat}')
+    if any(v > MAX_BASE_POSITION for v in scale):
+        raise ValueError(f'marker {name}: scale beyond {MAX_BASE_POSITION:g} m, got {scale}')
     if kind == SPHERE:
         return Sphere(center, max(scale) / 2, rotation, name)
     if kind == CUBE:

@@ -119,6 +119,18 @@ def test_unsupported_markers_are_skipped_and_reported(classes):
     assert "frame 'map'" in joined and 'unknown action 7' in joined
 
 
+def test_degenerate_obstacles_are_skipped(classes):
+    m = classes[1]
+    scene = MarkerScene(frame_id='world')
+    bad = [marker(m, id=0, scale=(-1, 1, 1)), marker(m, id=1, pos=(math.nan, 0, 0)),
+           marker(m, id=2, pos=(1e30, 0, 0)), marker(m, id=3, quat=(0, 0, math.inf, 1)),
+           marker(m, id=4, scale=(1e6, 1, 1)), marker(m, id=5, scale=(math.inf, 1, 1))]
+    result = scene.update(array(classes, *bad, marker(m, id=6)))
+    assert [p.name for p in result] == ['obs/6']
+    assert len(scene.skipped) == len(bad)
+    assert all(math.isfinite(v) for p in result for v in np.ravel(p.center))
+
+
 def test_capsules_have_no_marker(classes):
     with pytest.raises(ValueError, match='capsule has no marker type'):
         markers_from_scene(Scene([Capsule([0, 0, 0], 0.2, 1.0)]), *classes)
