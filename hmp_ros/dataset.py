@@ -188,7 +188,8 @@ def _load_bvh(path: Path, cache_dir: Path, rate: float) -> Motion:
             states, _ = resample(states, result.times, rate)
             clip_rate = rate
         cached.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cached.with_suffix('.tmp.npz')
+        # A name of its own per process: two runs may convert the same file at once.
+        tmp = cached.with_name(f'{cached.stem}.{os.getpid()}.tmp.npz')
         np.savez(tmp, states=states, offsets=model.offset_array, rate=clip_rate)
         os.replace(tmp, cached)
     return Motion(path.stem, content_of(path.stem), str(path), clip_rate, states, model)
