@@ -141,8 +141,15 @@ def run(duration_s: float = 60.0, load: int = 0, rate_hz: float = 10.0,
         alive = node.alive()
         diagnostics = latest_diagnostics(probe) or {}
     finally:
+        # SIGTERM may be caught in a forked child (pytest's handlers): then SIGKILL,
+        # so that no busy loop outlives the run and loads what comes next.
         for p in busy:
             p.terminate()
+        for p in busy:
+            p.join(timeout=2.0)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=2.0)
         node.stop()
         probe.shutdown()
         context.try_shutdown()
