@@ -114,7 +114,8 @@ class FusedDecoder:
         """The rollout loop; with ``keep`` also what the backward pass needs."""
         n_h = self.hidden
         h = [hidden[i].contiguous() for i in range(self.layers)]
-        fed = first_velocity if delta is None else first_velocity + delta[:, 0]
+        velocity = first_velocity
+        fed = velocity if delta is None else velocity + delta[:, 0]
         state = last_state + fed
         fed_list = [fed]
         saved = []
@@ -132,9 +133,10 @@ class FusedDecoder:
                     step.append((h[i], rz, n, gh_n))
                 h[i] = torch.lerp(n, h[i], rz[:, n_h:])
             saved.append(step)
-            velocity = torch.addmm(self.b_out, h[-1], self.w_out_t)
-            if self.velocity_skip:
-                velocity = velocity + fed
+            if self.velocity_skip:      # the skip carries v̂, never δ (network module doc)
+                velocity = torch.addmm(self.b_out, h[-1], self.w_out_t) + velocity
+            else:
+                velocity = torch.addmm(self.b_out, h[-1], self.w_out_t)
             fed = velocity if delta is None else velocity + delta[:, k]
             state = state + fed
             fed_list.append(fed)
@@ -144,15 +146,17 @@ class FusedDecoder:
     def _backward(self, grad_states: torch.Tensor, saved) -> torch.Tensor:
         """d loss / d delta (B, T, 66) from d loss / d states, by reverse-mode through the loop.
 
-        Adjoints: ``g_s`` of the state s_k, ``g_u`` of the fed velocity u_k
-        (s_k = s_{k-1} + u_k; u_k = v_k + delta_k; step k's GRU input is
-        (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's hidden state.
+        Adjoints: ``g_s`` of the state s_k, ``g_u`` of the fed velocity u_k,
+        ``g_v`` of the network's velocity v_k (s_k = s_{k-1} + u_k; u_k = v_k +
+        delta_k; v_k = h_k W_out^T + b [+ v_{k-1} with the skip]; step k's GRU
+        input is (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's hidden state.
         """
         n_h = self.hidden
         horizon = grad_states.shape[1]
         grad_delta = torch.empty_like(grad_states)
         carry_s = torch.zeros_like(grad_states[:, 0])
         carry_u = torch.zeros_like(carry_s)
+        carry_v = torch.zeros_like(carry_s)
         carry_h = [None] * self.layers
         for k in range(horizon - 1, -1, -1):
             g_s = grad_states[:, k] + carry_s
@@ -160,7 +164,8 @@ class FusedDecoder:
             grad_delta[:, k] = g_u
             if k == 0:
                 break
-            g_next = g_u @ self.w_out      # v_k = h3_k W_out^T + b
+            g_v = g_u + carry_v if self.velocity_skip else g_u
+            g_next = g_v @ self.w_out      # v_k = h3_k W_out^T + b (+ v_{k-1})
             for i in range(self.layers - 1, -1, -1):
                 h_prev, rz, n, gh_n = saved[k - 1][i]
                 g = g_next if carry_h[i] is None else g_next + carry_h[i]
@@ -173,7 +178,8 @@ class FusedDecoder:
                 g_next = d_gi @ self.w_ih[i]
             # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
             carry_s = g_s + g_next[:, :STATE_DIM]
-            carry_u = g_next[:, STATE_DIM:] + (g_u if self.velocity_skip else 0)
+            carry_u = g_next[:, STATE_DIM:]
+            carry_v = g_v
         return grad_delta
 
 

@@ -11,8 +11,8 @@ units, one ``torch.nn.GRU`` shared by encoder and decoder) reads
 
 -- the base position ``s_t[0:3]`` is never fed, only its velocity -- and a
 linear layer turns its top output into a velocity ``v̂ = σ_v y + μ_v`` (66,
-de-normalised; with ``velocity_skip`` the fed velocity is added as well, so
-the unit then predicts a change of velocity). The statistics μ, σ are those of
+de-normalised; with ``velocity_skip`` the previous step's own velocity ``v̂``
+is added as well, so the unit then predicts a change of velocity). The statistics μ, σ are those of
 the training data (:mod:`hmp_ros.model.normalization`).
 
 Encoder (observed frames ``s_0 .. s_{H-1}``, teacher-forced): inputs ``x_1 ..
@@ -28,9 +28,15 @@ prediction step ``k = 0 .. T-1`` produces state ``ŝ_k`` (frame ``H + k``)::
     ŝ_k   = ŝ_{k-1} + u_k           # residual connection; ŝ_{-1} = s_{H-1}
     input of the next step: x = ((ŝ_k[3:] - μ_s)/σ_s, (u_k - μ_v)/σ_v)
     v̂_{k+1} = network output after that input   (v̂_0 = encoder's v̂_H)
+              [+ v̂_k with velocity_skip]
 
 So δ_k moves ŝ_k directly and every later state through the fed-back
-input; it never changes ``ŝ_0 .. ŝ_{k-1}``. δ = 0 (training) is exactly the
+input; it never changes ``ŝ_0 .. ŝ_{k-1}``. The skip carries ``v̂_k``, not
+``u_k``: δ stays the paper's velocity control whose direct effect is one
+step's displacement. Carried through the skip, δ_k would repeat in every
+later velocity, an acceleration whose displacement grows with the horizon,
+and the goal would be reached by bending the whole body (the reaching
+experiment's body error at 1 s rose to 1.09 x the network's that way). δ = 0 (training) is exactly the
 plain prediction. The decoder feeds back its own predictions.
 """
 
@@ -85,9 +91,10 @@ class MotionNetwork(nn.Module):
         return torch.cat(((states[..., 3:] - self.state_mean) / self.state_std,
                           (velocity - self.velocity_mean) / self.velocity_std), dim=-1)
 
-    def _velocity(self, output: torch.Tensor, fed: torch.Tensor) -> torch.Tensor:
+    def _velocity(self, output: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
+        """The output velocity; ``previous`` is the velocity the skip adds (see module doc)."""
         v = self.out(output) * self.velocity_std + self.velocity_mean
-        return v + fed if self.config.velocity_skip else v
+        return v + previous if self.config.velocity_skip else v
 
     def encode(self, history: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
         """(B, H, 66) observed states -> velocities v̂_2..v̂_H (B, H-1, 66), GRU state."""
@@ -112,7 +119,7 @@ class MotionNetwork(nn.Module):
             states.append(state)
             if k + 1 < horizon:
                 output, hidden = self.gru(self._inputs(state, fed)[:, None], hidden)
-                velocity = self._velocity(output[:, 0], fed)
+                velocity = self._velocity(output[:, 0], velocity)
         return torch.stack(states, dim=1)
 
     # -- whole passes -----------------------------------------------------

@@ -55,7 +55,25 @@ def test_delta_is_velocity_input_of_the_next_step(tiny_network, make_windows):
         state = state + fed
         assert torch.allclose(out[:, k], state, atol=1e-12)
         o, hidden = net.gru(net._inputs(state, fed)[:, None], hidden)
-        v = net._velocity(o[:, 0], fed)
+        v = net._velocity(o[:, 0], v)
+
+
+def test_velocity_skip_carries_the_network_velocity_not_delta(tiny_network, make_windows):
+    """With the skip and a silent output layer the network keeps its velocity:
+    a one-step δ then displaces every later state by δ once, it does not
+    accelerate them (δ carried through the skip would give a ramp)."""
+    net = tiny_network(velocity_skip=True)
+    with torch.no_grad():
+        net.out.weight.zero_()
+        net.out.bias.zero_()
+        net.velocity_mean.zero_()
+    history = history_tensor(make_windows)
+    plain = net.predict(history, 10)
+    delta = torch.zeros(3, 10, 66, dtype=torch.float64)
+    delta[:, 3, 20] = 0.05
+    moved = net.predict(history, 10, delta)
+    assert torch.allclose(moved[:, :3], plain[:, :3], atol=1e-12)
+    assert torch.allclose(moved[:, 3:] - plain[:, 3:], delta[:, 3:4].expand(-1, 7, -1), atol=1e-12)
 
 
 def test_gradient_wrt_delta_matches_finite_differences(tiny_network, make_windows):
