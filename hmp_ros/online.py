@@ -273,6 +273,24 @@ def resample_states(stamps_ns: np.ndarray, states: np.ndarray, grid_ns: np.ndarr
     return out
 
 
+def spaced_stamps(stamps: Sequence[int], after_ns: Optional[int], newest_ns: Optional[int],
+                  spacing_ns: int) -> List[int]:
+    """Of ``stamps`` (increasing), those at least ``spacing_ns`` (less a 10 %
+    slack for jitter) after the previous one kept, the first one counted from
+    ``after_ns``, and as far before ``newest_ns``, which is answered anyway."""
+    gap = int(0.9 * spacing_ns)
+    kept: List[int] = []
+    last = after_ns
+    for stamp in stamps:
+        if last is not None and stamp - last < gap:
+            continue
+        if newest_ns is not None and newest_ns - stamp < gap:
+            break
+        kept.append(int(stamp))
+        last = stamp
+    return kept
+
+
 class OnlinePredictor:
     """Buffers observed states per person and predicts (and bends) their future.
 
@@ -624,6 +642,14 @@ class OnlinePredictor:
             first = track.stamps[0] + self.window_ns - SNAP_NS
             out = [s for s in track.stamps if s >= first and (after_ns is None or s > after_ns)]
         return [int(s) for s in out[-most:]]
+
+    def late_stamps(self, after_ns: Optional[int], spacing_ns: int,
+                    person: str = DEFAULT_PERSON) -> List[int]:
+        """The pending stamps (see :meth:`pending_stamps`) a cycle that ran late
+        still owes, at most one per ``spacing_ns`` (the prediction period): the
+        frames of the cycles it missed, not every frame of a faster stream."""
+        pending = self.pending_stamps(after_ns, person)
+        return spaced_stamps(pending[:-1], after_ns, pending[-1] if pending else None, spacing_ns)
 
     def history_at(self, end_ns: int, person: str = DEFAULT_PERSON) -> np.ndarray:
         """URDF states (H, 66) at the model rate ending at buffered stamp ``end_ns``."""

@@ -29,8 +29,8 @@ flagged in ``/diagnostics`` with the plan's predicted clearance.
 
 Prediction and planning are timer cycles of their own, off the
 subscriptions (which only buffer), each on the newest data (no backlog;
-frames that came in while a plan was being made are answered in one batched
-pass of the network); torch uses ``threads`` intra-op threads (1 by default: a robot's
+the prediction cycles missed while a plan was being made, one frame per
+1 / rate_hz, are answered in one batched pass of the network); torch uses ``threads`` intra-op threads (1 by default: a robot's
 computer runs other processes, and one thread per solve keeps the cycle time
 steady under load). The logic is :class:`hmp_ros.online.OnlinePredictor`
 and :class:`hmp_ros.robot_plan.JointPlanner`; this node converts messages and
@@ -43,6 +43,7 @@ import dataclasses
 import math
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import List, Optional
 
@@ -96,8 +97,10 @@ PLAN_PATH_TOPIC = '/robot/planned_path'
 PLAN_TRAJECTORY_TOPIC = '/robot/planned_trajectory'
 PLAN_MARKERS_TOPIC = '/robot/plan_markers'
 DIAGNOSTICS_TOPIC = '/diagnostics'
-# Share of a planning cycle the joint solve may use.
+# Share of a planning cycle the joint solve and the work before it may use
+# (see PredictorNode._plan_budget), and the least share left to the solve.
 PLAN_SHARE = 0.8
+PLAN_MIN_SHARE = 0.25
 # Messages of one subscription taken per cycle at most (see PredictorNode._drain).
 DRAIN_MOST = 500
 KEY_POINTS_NS = 'hmp_predicted_key_points'
@@ -286,6 +289,11 @@ class PredictorNode(Node):
         self.last_plan: Optional[RobotPlan] = None
         self.plans = 0
         self.plan_errors = 0
+        self.cycles = 0
+        self.cycle_overruns = 0          # compute ticks longer than the tick period
+        self.last_cycle_s = 0.0
+        self._tick_period_s = 1.0 / max(rate_hz, self.plan_rate_hz)
+        self._predict_period_ns = int(1e9 / rate_hz)
         self.rejected = {'joint_states': 0, 'odom': 0, 'robot_goal': 0, 'goal': 0}
         self.invalid_robot_messages = 0
         self.human_model_changes = 0
@@ -539,19 +547,27 @@ class PredictorNode(Node):
         self._use_threads()
         if not self.context.ok():
             return
-        self._drain()
-        now = self.get_clock().now().nanoseconds
-        if self._planner is not None and now >= self._next_plan_ns:
-            self._next_plan_ns = max(self._next_plan_ns + self._plan_period_ns, now)
-            if self._plan_cycle(now):
-                return
-        self._predict_cycle(now)
+        started = time.perf_counter()
+        try:
+            self._drain()
+            now = self.get_clock().now().nanoseconds
+            if self._planner is not None and now >= self._next_plan_ns:
+                self._next_plan_ns = max(self._next_plan_ns + self._plan_period_ns, now)
+                if self._plan_cycle(now, started):
+                    return
+            self._predict_cycle(now)
+        finally:
+            self.cycles += 1
+            self.last_cycle_s = time.perf_counter() - started
+            if self.last_cycle_s > self._tick_period_s:
+                self.cycle_overruns += 1
 
     def _answer_late_frames(self, now: int) -> None:
-        """Frames that came in since the last answered one, all but the newest,
-        predicted in one batched pass (the newest gets the cycle's full step)."""
-        newest = self._online.last_stamp()
-        missed = [s for s in self._online.pending_stamps(self._last_predicted) if s != newest]
+        """The frames of the prediction cycles missed since the last answer (at
+        most one per 1 / rate_hz: a 30 Hz stream at rate_hz 10 owes no frame
+        between two ticks), predicted in one batched pass; the newest frame
+        gets the cycle's full step."""
+        missed = self._online.late_stamps(self._last_predicted, self._predict_period_ns)
         for earlier in self._online.predict_many(missed, now_ns=now):
             self.predictions += 1
             self._publish_prediction(earlier, full=False)
@@ -609,7 +625,16 @@ class PredictorNode(Node):
             PathMsg, prediction.stamps_ns, states[:, :3], states[:, 5], self.fixed_frame,
             prediction.last_stamp_ns))
 
-    def _plan_cycle(self, now: int) -> bool:
+    def _plan_budget(self, started: float) -> float:
+        """Seconds left for the joint solve: the cycle's share less what this tick
+        has already spent (draining, late frames). A loaded CPU stretches that
+        work, and a fixed budget on top of it would push the tick past its period
+        and every later frame's answer with it. Never below PLAN_MIN_SHARE of
+        the share: the solve needs its first linearisation to plan at all."""
+        share = PLAN_SHARE / self.plan_rate_hz
+        return max(share - (time.perf_counter() - started), PLAN_MIN_SHARE * share)
+
+    def _plan_cycle(self, now: int, started: float) -> bool:
         """One planning cycle; True when it took the tick (planned or failed)."""
         planner = self._planner
         ready, why = planner.ready(now)
@@ -618,7 +643,7 @@ class PredictorNode(Node):
             return False
         try:
             self._answer_late_frames(now)
-            plan = planner.plan(now, PLAN_SHARE / self.plan_rate_hz)
+            plan = planner.plan(now, self._plan_budget(started))
         except PlannerNotReady as err:
             self._plan_status = str(err)
             return False
@@ -732,6 +757,9 @@ class PredictorNode(Node):
             'scene_updates': self.scene_updates,
             'started_ns': self.started_ns,
             'uptime_s': f'{(now_ns - self.started_ns) / 1e9:.1f}',
+            'cycles': self.cycles,
+            'cycle_overruns': self.cycle_overruns,
+            'last_cycle_time_ms': f'{self.last_cycle_s * 1e3:.1f}',
         }
         if latest is not None:
             values.update({

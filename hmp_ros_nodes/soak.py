@@ -15,7 +15,7 @@ started here) compete for the cores. Recorded:
 * missed cycles: compute ticks (at the node's cycle rate) while the person was
   being played in which no prediction was published;
 * latency: from a frame's stamp (the probe's wall clock when it sent it) to
-  the arrival of the prediction of that frame, p50 / p95 / p99 / max, overall
+  the arrival of the first prediction of that frame, p50 / p95 / p99 / max, overall
   and in the first and the last minute.
 """
 
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,17 +38,15 @@ from hmp_ros.sample_bags import shipped_walking_bags
 from msg_adapters.path import path_to_arrays
 from msg_adapters.robot import StampedPose, pose_to_odometry, pose_to_pose_stamped
 
-from .harness import (NodeProcess, Probe, latest_diagnostics, percentile, run_probe_context,
-                      trajectory_stamp_ns)
+from .harness import (NodeProcess, Probe, diagnostic_values, latest_diagnostics, percentile,
+                      run_probe_context, trajectory_stamp_ns)
 
 WARM_UP_S = 10.0
 PAUSE_S = 2.0           # between two people (longer than the node's max_gap)
 MEMORY_EVERY_S = 2.0
 
 
-def _busy() -> None:
-    while True:
-        pass
+BUSY_LOOP = 'while True: pass'   # one CPU-bound competitor
 
 
 def _rss_kib(pid: int) -> Optional[int]:
@@ -71,7 +69,7 @@ def run(duration_s: float = 60.0, load: int = 0, rate_hz: float = 10.0,
         progress: bool = True) -> Dict[str, object]:
     """One soak (or load) run; returns the figures (see the module doc)."""
     walks = [read_human_bag(p).states for p in shipped_walking_bags()]
-    busy = [multiprocessing.Process(target=_busy, daemon=True) for _ in range(load)]
+    busy: List[subprocess.Popen] = []
     node = NodeProcess('hmp_ros_nodes.predictor_node',
                        dict({'rate_hz': rate_hz, 'plan_rate_hz': plan_rate_hz}, **(params or {})))
     context = run_probe_context()
@@ -80,8 +78,9 @@ def run(duration_s: float = 60.0, load: int = 0, rate_hz: float = 10.0,
     try:
         node.start()
         probe.wait_for_predictor(node)
-        for p in busy:
-            p.start()
+        # Processes of their own, not forks: this one runs DDS threads, and a
+        # forked child would inherit them (and pytest's signal handlers) half-copied.
+        busy += [subprocess.Popen([sys.executable, '-c', BUSY_LOOP]) for _ in range(load)]
         start = time.monotonic()
         next_memory = start
         clip, frame = 0, 0
@@ -141,15 +140,10 @@ def run(duration_s: float = 60.0, load: int = 0, rate_hz: float = 10.0,
         alive = node.alive()
         diagnostics = latest_diagnostics(probe) or {}
     finally:
-        # SIGTERM may be caught in a forked child (pytest's handlers): then SIGKILL,
-        # so that no busy loop outlives the run and loads what comes next.
         for p in busy:
-            p.terminate()
+            p.kill()
         for p in busy:
-            p.join(timeout=2.0)
-            if p.is_alive():
-                p.kill()
-                p.join(timeout=2.0)
+            p.wait(timeout=5.0)
         node.stop()
         probe.shutdown()
         context.try_shutdown()
@@ -162,13 +156,18 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
     start_ns = int(start * 1e9)
     sent_at = {stamp: at for stamp, at in sent}
     trajectories = probe.received('trajectory')
-    latency, arrivals = [], []
+    latency, arrivals, seen = [], [], set()
     for r in trajectories:
         stamp = trajectory_stamp_ns(r.msg)
         if stamp in sent_at:
-            # Stamp to arrival on one wall clock (probe and node share the machine).
-            latency.append(((r.wall_ns - stamp) / 1e6, (sent_at[stamp] - start_ns) / 1e9))
             arrivals.append(r.monotonic_ns)
+            # A frame's latency is that of its first answer: when the person
+            # pauses, plans for the moving robot re-publish the person's
+            # prediction of the same newest frame, which is no queue.
+            if stamp not in seen:
+                seen.add(stamp)
+                # Stamp to arrival on one wall clock (probe and node share the machine).
+                latency.append(((r.wall_ns - stamp) / 1e6, (sent_at[stamp] - start_ns) / 1e9))
     # Missed cycles: ticks of the node's cycle, one person playing (after the
     # first second of each, which only fills the history), without a prediction.
     period_ns = int(1e9 / rate_hz)
@@ -181,6 +180,7 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
             i = np.searchsorted(arrivals, t)
             if i >= len(arrivals) or arrivals[i] >= t + 2 * period_ns:
                 missed += 1         # nothing published within two cycles of this tick
+    cycle_ms, solve_ms = _cycle_times(probe)
     after = [kib for t, kib in memory if t >= WARM_UP_S and kib is not None]
     lat = [v for v, _ in latency]
     first = [v for v, t in latency if t < 60.0]
@@ -199,9 +199,27 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
                        'samples': memory},
         'latency_ms': _latency_stats(lat), 'latency_first_minute_ms': _latency_stats(first),
         'latency_last_minute_ms': _latency_stats(last),
+        # (seconds into the run the frame was sent, latency ms) of every answered frame
+        'latency_samples': [(round(t, 3), round(v, 1)) for v, t in latency],
+        # The node's own account: wall time of its compute ticks and of the joint solves.
+        'cycle_time_ms': _latency_stats(cycle_ms), 'plan_solve_time_ms': _latency_stats(solve_ms),
         'diagnostics': diagnostics,
         'node_output_tail': output[-3000:],
     }
+
+
+def _cycle_times(probe: Probe):
+    """Per-tick wall times and joint-solve times the node reported in /diagnostics
+    (each tick once: its diagnostics may be published more than once)."""
+    cycles, solves = {}, {}
+    for received in probe.received('diagnostics'):
+        values = diagnostic_values(received.msg) or {}
+        if 'cycles' in values and 'last_cycle_time_ms' in values:
+            cycles[int(values['cycles'])] = float(values['last_cycle_time_ms'])
+        plan = diagnostic_values(received.msg, 'hmp_predictor: robot plan') or {}
+        if 'plan_stamp_ns' in plan:
+            solves[int(plan['plan_stamp_ns'])] = float(plan['plan_solve_time_ms'])
+    return [v for k, v in sorted(cycles.items()) if k > 0], list(solves.values())
 
 
 def report(figures: Dict[str, object]) -> str:
@@ -222,6 +240,12 @@ def report(figures: Dict[str, object]) -> str:
                                           f"{lat['p99']:.0f} / {lat['max']:.0f} ms"),
         ('latency p99, first / last minute', f"{first['p99']:.0f} / {last['p99']:.0f} ms"),
     ]
+    cycle, solve = figures.get('cycle_time_ms'), figures.get('plan_solve_time_ms')
+    if cycle and cycle['n']:
+        rows.append(('node tick p50 / p95 (joint solve p50 / p95)',
+                     f"{cycle['p50']:.0f} / {cycle['p95']:.0f} ms "
+                     f"({solve['p50']:.0f} / {solve['p95']:.0f} ms)" if solve['n']
+                     else f"{cycle['p50']:.0f} / {cycle['p95']:.0f} ms"))
     return '\n'.join(['| figure | value |', '|---|---|'] + [f'| {a} | {b} |' for a, b in rows])
 
 

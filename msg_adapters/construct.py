@@ -26,14 +26,40 @@ def make_message(msg_cls: type, fields: Mapping[str, Any]) -> Any:
 
 
 def _make_rclpy(msg_cls: type, fields: Mapping[str, Any]) -> Any:
-    msg = msg_cls()
+    # Nested messages go to the constructor as built messages: one call per
+    # message instead of a default-constructed child and a setter per field
+    # (the node builds about a thousand messages a cycle; this is its cost).
+    declared = _rclpy_fields(msg_cls)
+    kwargs = {}
     for name, value in fields.items():
-        if not hasattr(msg, name):
+        nested = declared.get(name, _UNKNOWN)
+        if nested is _UNKNOWN:
             raise TypeError(f'{msg_cls.__name__} has no field {name!r}')
-        if isinstance(value, Mapping):
-            value = _make_rclpy(type(getattr(msg, name)), value)
-        setattr(msg, name, value)
-    return msg
+        if type(value) is dict or (not isinstance(value, (str, bytes, list, tuple))
+                                   and isinstance(value, Mapping)):
+            if nested is None:
+                raise TypeError(f'{msg_cls.__name__}.{name} is not a message field')
+            value = _make_rclpy(nested, value)
+        kwargs[name] = value
+    return msg_cls(**kwargs)
+
+
+_UNKNOWN = object()
+_RCLPY_FIELDS: dict = {}
+
+
+def _rclpy_fields(msg_cls: type) -> dict:
+    """Field name -> nested message class (None for other fields), cached per class."""
+    fields = _RCLPY_FIELDS.get(msg_cls)
+    if fields is None:
+        sample = msg_cls()
+        fields = {}
+        for name in msg_cls.get_fields_and_field_types():
+            value = getattr(sample, name)
+            fields[name] = type(value) if hasattr(type(value), 'get_fields_and_field_types') \
+                else None
+        _RCLPY_FIELDS[msg_cls] = fields
+    return fields
 
 
 def _make_rosbags(msg_cls: type, fields: Mapping[str, Any]) -> Any:

@@ -287,3 +287,28 @@ def test_batched_predictions_equal_single_ones(network, motion):
     newest = online.last_stamp('b')
     late = online.predict_many([newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)], person='b')
     assert [p.last_stamp_ns for p in late] == [newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)]
+
+
+def test_spaced_stamps_keep_one_frame_per_prediction_period():
+    from hmp_ros.online import spaced_stamps
+    ms = 1_000_000
+    stamps = [k * 33 * ms for k in range(1, 12)]          # a 30 Hz stream after stamp 0
+    # rate 10 Hz: one owed frame per 100 ms (less 10 % slack), none within 90 ms of the newest.
+    assert spaced_stamps(stamps, 0, 12 * 33 * ms, 100 * ms) == [99 * ms, 198 * ms, 297 * ms]
+    # rate 30 Hz: every frame is owed.
+    assert spaced_stamps(stamps, 0, 12 * 33 * ms, 33 * ms) == stamps
+    # nothing answered before: the first pending frame counts.
+    assert spaced_stamps(stamps[:4], None, 5 * 33 * ms, 100 * ms) == [33 * ms]
+    assert spaced_stamps([], 0, None, 100 * ms) == []
+
+
+def test_late_stamps_follow_the_buffer(network, motion):
+    online = OnlinePredictor(network)
+    fill(online, motion, 40)
+    newest = online.last_stamp()
+    answered = online.pending_stamps(None)[0]
+    every = online.late_stamps(answered, round(FRAME_NS))
+    assert every == [s for s in online.pending_stamps(answered) if s != newest]
+    sparse = online.late_stamps(answered, round(3 * FRAME_NS))
+    assert sparse and set(sparse) < set(every)
+    assert all(b - a >= 0.9 * 3 * FRAME_NS for a, b in zip([answered] + sparse, sparse))

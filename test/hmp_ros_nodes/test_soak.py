@@ -24,6 +24,8 @@ def test_a_minute_with_the_robot_in_the_loop(minute):
     # the benchmark alone gave 171 ms): the figures belong to the benchmark; here,
     # only that no queue builds (the frames' latency stays bounded).
     assert figures['latency_ms']['p95'] < 1000.0, soak.report(figures)
+    # The node accounts for its own ticks in /diagnostics.
+    assert figures['cycle_time_ms']['n'] > 100 and figures['plan_solve_time_ms']['n'] > 50
 
 
 def test_under_two_cpu_bound_processes():
