@@ -87,6 +87,13 @@ solver:
   max_robot_step: 0.2       # Gauss-Newton: m (rad) a robot coordinate may move per step; null = no limit
   joint_rounds: 3           # Gauss-Newton: robot/human block rounds of a joint solve
 
+# How delta passes the network's velocity skip (hmp_ros/model/network.py):
+# 'acceleration' (the paper's "additional acceleration term": delta_k repeats
+# in every later velocity; goals are reached within a cycle or two) or
+# 'velocity' (a one-step velocity change the network reacts to: bends the
+# rest of the body less, but needs many more solver steps; README, reaching).
+delta_mode: acceleration
+
 # Steps the previous cycle's solution is shifted by to warm-start the next
 # (one prediction cycle per frame).
 warm_start_shift: 1

@@ -317,6 +317,7 @@ class OnlinePredictor:
         self.config = config if config is not None else OptimizationConfig.default()
         if not isinstance(self.config, OptimizationConfig):
             raise TypeError('config must be an OptimizationConfig')
+        predictor.use_delta_mode(self.config.delta_mode)
         self.optimise = bool(optimise)
         self.goal_index = _key_index(goal_key_point)
         if not (isinstance(max_gap, (int, float)) and math.isfinite(max_gap) and max_gap > 0):

@@ -332,6 +332,7 @@ def run(name: str, motions: Sequence[Motion], checkpoint: Optional[Path], args) 
     predictor = MotionPredictor.from_checkpoint(checkpoint, dtype=torch.float64)
     config = (OptimizationConfig.from_yaml(args.config) if getattr(args, 'config', None)
               else _default_config())
+    predictor.use_delta_mode(config.delta_mode)
     started = time.perf_counter()
     report, details = EXPERIMENTS[name](predictor, motions, config,
                                         max_windows=getattr(args, 'max_windows', None))

@@ -51,6 +51,7 @@ class FusedDecoder:
         self.layers = gru.num_layers
         self.hidden = gru.hidden_size
         self.velocity_skip = bool(network.config.velocity_skip)
+        self.delta_persists = network.delta_persists   # read at every call (network module doc)
         with torch.no_grad():
             state_std = network.state_std
             state_mean = network.state_mean
@@ -133,8 +134,9 @@ class FusedDecoder:
                     step.append((h[i], rz, n, gh_n))
                 h[i] = torch.lerp(n, h[i], rz[:, n_h:])
             saved.append(step)
-            if self.velocity_skip:      # the skip carries v̂, never δ (network module doc)
-                velocity = torch.addmm(self.b_out, h[-1], self.w_out_t) + velocity
+            if self.velocity_skip:
+                velocity = torch.addmm(self.b_out, h[-1], self.w_out_t) + \
+                    (fed if self.delta_persists else velocity)
             else:
                 velocity = torch.addmm(self.b_out, h[-1], self.w_out_t)
             fed = velocity if delta is None else velocity + delta[:, k]
@@ -148,11 +150,14 @@ class FusedDecoder:
 
         Adjoints: ``g_s`` of the state s_k, ``g_u`` of the fed velocity u_k,
         ``g_v`` of the network's velocity v_k (s_k = s_{k-1} + u_k; u_k = v_k +
-        delta_k; v_k = h_k W_out^T + b [+ v_{k-1} with the skip]; step k's GRU
-        input is (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's hidden state.
+        delta_k; v_k = h_k W_out^T + b, plus u_{k-1} or v_{k-1} with the skip;
+        step k's GRU input is (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's
+        hidden state.
         """
         n_h = self.hidden
         horizon = grad_states.shape[1]
+        skip_u = self.velocity_skip and self.delta_persists
+        skip_v = self.velocity_skip and not self.delta_persists
         grad_delta = torch.empty_like(grad_states)
         carry_s = torch.zeros_like(grad_states[:, 0])
         carry_u = torch.zeros_like(carry_s)
@@ -164,8 +169,8 @@ class FusedDecoder:
             grad_delta[:, k] = g_u
             if k == 0:
                 break
-            g_v = g_u + carry_v if self.velocity_skip else g_u
-            g_next = g_v @ self.w_out      # v_k = h3_k W_out^T + b (+ v_{k-1})
+            g_v = g_u + carry_v
+            g_next = g_v @ self.w_out      # v_k = h3_k W_out^T + b (+ the skip)
             for i in range(self.layers - 1, -1, -1):
                 h_prev, rz, n, gh_n = saved[k - 1][i]
                 g = g_next if carry_h[i] is None else g_next + carry_h[i]
@@ -178,8 +183,8 @@ class FusedDecoder:
                 g_next = d_gi @ self.w_ih[i]
             # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
             carry_s = g_s + g_next[:, :STATE_DIM]
-            carry_u = g_next[:, STATE_DIM:]
-            carry_v = g_v
+            carry_u = g_next[:, STATE_DIM:] + (g_v if skip_u else 0)
+            carry_v = g_v if skip_v else torch.zeros_like(g_v)
         return grad_delta
 
 

@@ -11,8 +11,8 @@ units, one ``torch.nn.GRU`` shared by encoder and decoder) reads
 
 -- the base position ``s_t[0:3]`` is never fed, only its velocity -- and a
 linear layer turns its top output into a velocity ``v̂ = σ_v y + μ_v`` (66,
-de-normalised; with ``velocity_skip`` the previous step's own velocity ``v̂``
-is added as well, so the unit then predicts a change of velocity). The statistics μ, σ are those of
+de-normalised; with ``velocity_skip`` the fed velocity is added as well, so
+the unit then predicts a change of velocity). The statistics μ, σ are those of
 the training data (:mod:`hmp_ros.model.normalization`).
 
 Encoder (observed frames ``s_0 .. s_{H-1}``, teacher-forced): inputs ``x_1 ..
@@ -28,15 +28,21 @@ prediction step ``k = 0 .. T-1`` produces state ``ŝ_k`` (frame ``H + k``)::
     ŝ_k   = ŝ_{k-1} + u_k           # residual connection; ŝ_{-1} = s_{H-1}
     input of the next step: x = ((ŝ_k[3:] - μ_s)/σ_s, (u_k - μ_v)/σ_v)
     v̂_{k+1} = network output after that input   (v̂_0 = encoder's v̂_H)
-              [+ v̂_k with velocity_skip]
 
 So δ_k moves ŝ_k directly and every later state through the fed-back
-input; it never changes ``ŝ_0 .. ŝ_{k-1}``. The skip carries ``v̂_k``, not
-``u_k``: δ stays the paper's velocity control whose direct effect is one
-step's displacement. Carried through the skip, δ_k would repeat in every
-later velocity, an acceleration whose displacement grows with the horizon,
-and the goal would be reached by bending the whole body (the reaching
-experiment's body error at 1 s rose to 1.09 x the network's that way). δ = 0 (training) is exactly the
+input; it never changes ``ŝ_0 .. ŝ_{k-1}``.
+
+With ``velocity_skip`` the skip adds the fed velocity ``u_k`` (δ included)
+to the next output: δ_k then repeats in every later velocity, the paper's
+"additional acceleration term" (``delta_persists``, the default; the paper's
+network without the skip persists δ through its learned velocity
+continuity). ``delta_persists = False`` (the optimisation config's
+``delta_mode: velocity``) makes the skip carry ``v̂_k`` instead: δ_k is then a
+one-step velocity change the network reacts to. Measured (README): goals
+are reached in far fewer solver steps with the acceleration term (the
+online goal cycle's median goal error 1 mm against 6 cm with one
+Gauss-Newton step a cycle), while the velocity form bends the rest of the
+body less (reaching body error 0.87 x the network's against 1.09 x). δ = 0 (training) is exactly the
 plain prediction. The decoder feeds back its own predictions.
 """
 
@@ -76,6 +82,9 @@ class MotionNetwork(nn.Module):
     def __init__(self, config: NetworkConfig, normalization: Optional[Normalization] = None):
         super().__init__()
         self.config = config
+        # How δ passes the velocity skip (module doc); set through
+        # MotionPredictor.use_delta_mode, not stored in checkpoints.
+        self.delta_persists = True
         self.gru = nn.GRU(INPUT_DIM, config.hidden, config.layers, batch_first=True)
         self.out = nn.Linear(config.hidden, VELOCITY_DIM)
         # Start near "keep the current velocity" / "no motion": small outputs.
@@ -92,7 +101,7 @@ class MotionNetwork(nn.Module):
                           (velocity - self.velocity_mean) / self.velocity_std), dim=-1)
 
     def _velocity(self, output: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
-        """The output velocity; ``previous`` is the velocity the skip adds (see module doc)."""
+        """The output velocity; ``previous`` is what the skip adds (module doc)."""
         v = self.out(output) * self.velocity_std + self.velocity_mean
         return v + previous if self.config.velocity_skip else v
 
@@ -119,7 +128,7 @@ class MotionNetwork(nn.Module):
             states.append(state)
             if k + 1 < horizon:
                 output, hidden = self.gru(self._inputs(state, fed)[:, None], hidden)
-                velocity = self._velocity(output[:, 0], velocity)
+                velocity = self._velocity(output[:, 0], fed if self.delta_persists else velocity)
         return torch.stack(states, dim=1)
 
     # -- whole passes -----------------------------------------------------

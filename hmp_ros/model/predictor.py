@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from .. import state as state_layout
+from ..optim.config import DELTA_MODES
 from ..skeleton import STATE_DIM
 from .checkpoint import Checkpoint, ModelSpec, load_checkpoint
 from .continuity import apply_branch, branch_offsets, canonical_windows
@@ -61,6 +62,14 @@ class MotionPredictor:
         return cls(checkpoint.network(), checkpoint.spec, device, dtype, checkpoint.path)
 
     # -- properties -------------------------------------------------------
+    def use_delta_mode(self, mode: str) -> None:
+        """How δ passes the network's velocity skip: 'acceleration' (the paper's
+        additional acceleration term, the default) or 'velocity' (a one-step
+        velocity change); see :mod:`hmp_ros.model.network`."""
+        if mode not in DELTA_MODES:
+            raise ValueError(f'delta mode must be one of {DELTA_MODES}, got {mode!r}')
+        self.network.delta_persists = self.decoder.delta_persists = mode == 'acceleration'
+
     @property
     def rate(self) -> float:
         return self.spec.rate

@@ -51,6 +51,8 @@ class HumanRobotConfig:
 SOLVER_METHODS = ('gauss_newton', 'lbfgs')
 HUMAN_POINTS = ('rigid', 'full')
 DELTA_CHANNELS = ('all', 'base_xy')
+# How δ passes a network's velocity skip (hmp_ros.model.network).
+DELTA_MODES = ('acceleration', 'velocity')
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,7 @@ class OptimizationConfig:
     human_robot: HumanRobotConfig = field(default_factory=HumanRobotConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     warm_start_shift: int = 1           # steps the previous solution is shifted by
+    delta_mode: str = 'acceleration'    # or 'velocity' (see DELTA_MODES)
 
     @classmethod
     def from_dict(cls, data: Optional[Mapping[str, Any]], source: str = 'optimization config'
@@ -206,6 +209,10 @@ def _check(cls, name, value, key):
     if name == 'smoothness':
         if value not in SMOOTHNESS_VARIANTS:
             raise ConfigError(f'{key} must be one of {SMOOTHNESS_VARIANTS}, got {value!r}')
+        return value
+    if name == 'delta_mode':
+        if value not in DELTA_MODES:
+            raise ConfigError(f'{key} must be one of {DELTA_MODES}, got {value!r}')
         return value
     if name == 'warm_start_shift':
         return _number(value, key, nonnegative=True, integer=True)

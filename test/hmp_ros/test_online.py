@@ -312,3 +312,14 @@ def test_late_stamps_follow_the_buffer(network, motion):
     sparse = online.late_stamps(answered, round(3 * FRAME_NS))
     assert sparse and set(sparse) < set(every)
     assert all(b - a >= 0.9 * 3 * FRAME_NS for a, b in zip([answered] + sparse, sparse))
+
+
+def test_the_config_sets_how_delta_passes_the_velocity_skip(network):
+    config = OptimizationConfig.default()
+    assert config.delta_mode == 'acceleration'
+    OnlinePredictor(network, config=config.replace(delta_mode='velocity'))
+    assert network.network.delta_persists is False and network.decoder.delta_persists is False
+    OnlinePredictor(network, config=config)
+    assert network.network.delta_persists is True and network.decoder.delta_persists is True
+    with pytest.raises(ValueError, match='delta mode'):
+        network.use_delta_mode('jerk')

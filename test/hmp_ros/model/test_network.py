@@ -58,24 +58,6 @@ def test_delta_is_velocity_input_of_the_next_step(tiny_network, make_windows):
         v = net._velocity(o[:, 0], v)
 
 
-def test_velocity_skip_carries_the_network_velocity_not_delta(tiny_network, make_windows):
-    """With the skip and a silent output layer the network keeps its velocity:
-    a one-step δ then displaces every later state by δ once, it does not
-    accelerate them (δ carried through the skip would give a ramp)."""
-    net = tiny_network(velocity_skip=True)
-    with torch.no_grad():
-        net.out.weight.zero_()
-        net.out.bias.zero_()
-        net.velocity_mean.zero_()
-    history = history_tensor(make_windows)
-    plain = net.predict(history, 10)
-    delta = torch.zeros(3, 10, 66, dtype=torch.float64)
-    delta[:, 3, 20] = 0.05
-    moved = net.predict(history, 10, delta)
-    assert torch.allclose(moved[:, :3], plain[:, :3], atol=1e-12)
-    assert torch.allclose(moved[:, 3:] - plain[:, 3:], delta[:, 3:4].expand(-1, 7, -1), atol=1e-12)
-
-
 def test_gradient_wrt_delta_matches_finite_differences(tiny_network, make_windows):
     net = tiny_network(hidden=12, layers=2)
     history = history_tensor(make_windows, n=2)
@@ -148,3 +130,27 @@ def test_config_validation():
         NetworkConfig(layers=2.5)
     with pytest.raises(ValueError):
         MotionNetwork(NetworkConfig(8, 1)).predict(torch.zeros(1, 1, 66), 3)
+
+
+@pytest.mark.parametrize('persists', [True, False])
+def test_delta_through_the_velocity_skip(tiny_network, make_windows, persists):
+    """With the skip and a silent output layer the network keeps its velocity.
+    A one-step δ then either repeats in every later velocity (the paper's
+    acceleration term: the displacement grows by δ each step) or displaces
+    every later state by δ once (the 'velocity' mode)."""
+    net = tiny_network(velocity_skip=True)
+    net.delta_persists = persists
+    with torch.no_grad():
+        net.out.weight.zero_()
+        net.out.bias.zero_()
+        net.velocity_mean.zero_()
+    history = history_tensor(make_windows)
+    plain = net.predict(history, 10)
+    delta = torch.zeros(3, 10, 66, dtype=torch.float64)
+    delta[:, 3, 20] = 0.05
+    moved = net.predict(history, 10, delta)
+    assert torch.allclose(moved[:, :3], plain[:, :3], atol=1e-12)
+    steps = torch.arange(1, 8, dtype=torch.float64) if persists else torch.ones(7, dtype=torch.float64)
+    expected = torch.zeros(3, 7, 66, dtype=torch.float64)
+    expected[:, :, 20] = 0.05 * steps
+    assert torch.allclose(moved[:, 3:] - plain[:, 3:], expected, atol=1e-12)
