@@ -82,6 +82,7 @@ class BenchSettings:
     paper_predict_cycles: int = 60
     paper_goal_cycles: int = 20
     quick: bool = False
+    config: Optional[Path] = None        # optimisation YAML (None: the shipped one)
 
     @classmethod
     def quick_defaults(cls) -> Dict[str, Any]:
@@ -262,7 +263,7 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
     goal_clips, walk_clips, joint_clips, source = _clips(s, rate)
     progress(f'{len(goal_clips)} goal clips, {len(walk_clips)} walk clips ({source}), '
              f'{len(joint_clips)} joint clips; {s.threads} torch thread(s)')
-    base = OptimizationConfig.default()
+    base = OptimizationConfig.from_yaml(s.config) if s.config else OptimizationConfig.default()
     goal_config = base.with_solver(wall_time=s.budget)
     reference = cycles.reference_config(base, s.reference_iterations)
     robot = RobotModel.from_urdf(config_path(ROBOT_URDF), [ROBOT_FRAME])
@@ -437,7 +438,7 @@ def _notes(s: BenchSettings, report, source, goal_clips, competitor_pid) -> List
         f"off: every person's whole prediction in one batched pass); cycles {c['predict_1']} / "
         f"{c['predict_4']} / {c['predict_8']} from {c['predict_clips']} clips; "
         f"details.predict_sequential_ms: OnlinePredictor.step for one person after another",
-        f"goal_cycle: OptimizationConfig.default() (solver {d['goal_solver']}) "
+        f"goal_cycle: {s.config or 'OptimizationConfig.default()'} (solver {d['goal_solver']}) "
         f"with wall_time {s.budget:g} s per cycle, warm-started as online; per-cycle time = "
         f"predict_time + solve_time; goal = the true goal key point (the raising wrist) at "
         f"frame t + 30, the end of the horizon; goal error of the published prediction "

@@ -45,6 +45,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help='every n-th goal cycle gets an L-BFGS reference (default 5)')
     parser.add_argument('--joint-references', type=int, default=None,
                         help='L-BFGS references per joint clip (default 3)')
+    parser.add_argument('--config', type=Path, default=None,
+                        help='optimisation parameters YAML (default: config/optimization.yaml)')
     parser.add_argument('--quick', action='store_true',
                         help='few clips and cycles, a capped reference (for tests; not the benchmark)')
 
@@ -116,8 +118,15 @@ def settings_from_args(args):
         raise CommandError(f'--joint-references must not be negative, got {args.joint_references}')
     model = _model(args)
     data, note = _data(args)
+    if args.config is not None:
+        from ..optim.config import ConfigError, OptimizationConfig
+        try:
+            OptimizationConfig.from_yaml(args.config)
+        except ConfigError as exc:
+            raise CommandError(str(exc)) from None
     values = dict(model=model, data=data, data_note=note, threads=args.threads,
-                  budget=args.budget, joint_budget=args.joint_budget, quick=args.quick)
+                  budget=args.budget, joint_budget=args.joint_budget, quick=args.quick,
+                  config=args.config)
     if args.quick:
         values.update(BenchSettings.quick_defaults())
     for name in ('clips', 'cycles', 'reference_every', 'joint_references'):

@@ -261,6 +261,10 @@ def test_errors_are_one_line(tmp_path, capsys):
     code, err = _run(['bench', '--out', str(tmp_path), '--shipped-bags', '--data', str(tmp_path)],
                      capsys)
     assert code == 1 and 'exclude each other' in err
+    bad = tmp_path / 'opt.yaml'
+    bad.write_text('delta_mode: jerk\n')
+    code, err = _run(['bench', '--out', str(tmp_path), '--config', str(bad)], capsys)
+    assert code == 1 and 'delta_mode must be one of' in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / 'bench.json').exists()
 
 
