@@ -708,17 +708,19 @@ class OnlinePredictor:
         horizon = self.horizon
         deltas = [self._late_delta(person, end, horizon) for person, end in ends]
         start = time.perf_counter()
+        network = None
         if any(d is not None for d in deltas):
+            # With and without δ in one pass of twice the batch: a step is bound by
+            # streaming the weights, so this costs about one pass, not two.
             delta = torch.as_tensor(np.stack([np.zeros((horizon, STATE_DIM)) if d is None else d
                                               for d in deltas]))
             with torch.no_grad():
-                future = self.predictor.predict(histories, horizon, delta)
+                both = self.predictor.predict(np.concatenate((histories, histories)), horizon,
+                                              torch.cat((delta, torch.zeros_like(delta))))
+            both = both.detach().cpu().to(torch.float64)
+            future, network = both[:len(ends)], both[len(ends):]
         else:
-            future = self.predictor.predict(histories, horizon)
-        future = future.detach().cpu().to(torch.float64)
-        network = None
-        if any(d is not None for d in deltas):
-            network = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
+            future = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
         with torch.no_grad():
             points = self.human.torch_key_points(future, 'expmap').numpy()

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from hmp_ros import state as state_layout
 from hmp_ros.kinematics import HumanModel
@@ -323,3 +324,28 @@ def test_the_config_sets_how_delta_passes_the_velocity_skip(network):
     assert network.network.delta_persists is True and network.decoder.delta_persists is True
     with pytest.raises(ValueError, match='delta mode'):
         network.use_delta_mode('jerk')
+
+
+def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
+    """A frame answered late carries the newest solve's δ (shifted) and the plain
+    network beside it; both come from one batched pass and equal separate ones."""
+    online = OnlinePredictor(network, horizon=30, config=config(), optimise=True)
+    fill(online, motion, 40)
+    plain = online.step()
+    online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.2, 0.0, 0.1]), 'rWrist')
+    solved = online.step()
+    assert solved.optimised
+    fill(online, motion, 2, start=40)
+    late_stamp = online.pending_stamps(solved.last_stamp_ns)[0]
+    (late,) = online.predict_many([late_stamp])
+    assert late.reason.startswith('the newest solve')
+    history = state_layout.urdf_to_expmap(online.history_at(late_stamp), time_axis=0)
+    delta = torch.as_tensor(online._late_delta('default', late_stamp, 30))
+    with torch.no_grad():
+        alone = network.predict(history, 30, delta).double().numpy()
+    plain_alone = network.predict(history, 30).double().numpy()
+    np.testing.assert_allclose(state_layout.urdf_to_expmap(late.states_urdf, time_axis=0),
+                               alone, atol=1e-5)
+    np.testing.assert_allclose(state_layout.urdf_to_expmap(late.network_states_urdf, time_axis=0),
+                               plain_alone, atol=1e-5)
+    assert np.abs(alone - plain_alone).max() > 1e-4     # the δ is not zero
