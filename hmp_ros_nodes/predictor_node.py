@@ -30,9 +30,9 @@ flagged in ``/diagnostics`` with the plan's predicted clearance.
 Prediction and planning are timer cycles of their own, off the
 subscriptions (which only buffer), each on the newest data (no backlog;
 the prediction cycles missed while a plan was being made, one frame per
-1 / rate_hz, are answered in one batched pass of the network); torch uses ``threads`` intra-op threads (1 by default: a robot's
-computer runs other processes, and one thread per solve keeps the cycle time
-steady under load). The logic is :class:`hmp_ros.online.OnlinePredictor`
+1 / rate_hz, are answered in one batched pass of the network); torch uses
+``threads`` intra-op threads (1 by default: a robot's computer runs other
+processes, and one thread per solve keeps the cycle time steady under load). The logic is :class:`hmp_ros.online.OnlinePredictor`
 and :class:`hmp_ros.robot_plan.JointPlanner`; this node converts messages and
 never dies of a bad input message.
 """
@@ -346,7 +346,7 @@ class PredictorNode(Node):
         # torch ops, they slow each other down more than they gain.
         self._next_plan_ns = 0
         self._plan_period_ns = int(1e9 / self.plan_rate_hz)
-        self._timer = self.create_timer(1.0 / max(rate_hz, self.plan_rate_hz), self._on_timer)
+        self._timer = self.create_timer(self._tick_period_s, self._on_timer)
         self.get_logger().info(
             f'predicting {self._online.horizon} frames at {predictor.rate:g} Hz every '
             f'{1 / rate_hz:.3g} s with {model_path}'

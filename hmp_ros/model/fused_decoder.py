@@ -169,7 +169,7 @@ class FusedDecoder:
             grad_delta[:, k] = g_u
             if k == 0:
                 break
-            g_v = g_u + carry_v
+            g_v = g_u + carry_v if skip_v else g_u
             g_next = g_v @ self.w_out      # v_k = h3_k W_out^T + b (+ the skip)
             for i in range(self.layers - 1, -1, -1):
                 h_prev, rz, n, gh_n = saved[k - 1][i]
@@ -184,7 +184,7 @@ class FusedDecoder:
             # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
             carry_s = g_s + g_next[:, :STATE_DIM]
             carry_u = g_next[:, STATE_DIM:] + (g_v if skip_u else 0)
-            carry_v = g_v if skip_v else torch.zeros_like(g_v)
+            carry_v = g_v      # read by the step before only with skip_v
         return grad_delta
 
 

@@ -41,9 +41,9 @@ continuity). ``delta_persists = False`` (the optimisation config's
 one-step velocity change the network reacts to. Measured (README): goals
 are reached in far fewer solver steps with the acceleration term (the
 online goal cycle's median goal error 1.1 cm against 5.6 cm with one
-Gauss-Newton step a cycle, ``hmp bench``), while the velocity form bends the rest of the
-body less (reaching body error 0.87 x the network's against 1.09 x). δ = 0 (training) is exactly the
-plain prediction. The decoder feeds back its own predictions.
+Gauss-Newton step a cycle, ``hmp bench``), while the velocity form bends
+the rest of the body less (reaching body error 0.87 x the network's against
+1.09 x). δ = 0 (training) is exactly the plain prediction. The decoder feeds back its own predictions.
 """
 
 from __future__ import annotations
