@@ -86,6 +86,10 @@ solver:
   delta_channels: all       # Gauss-Newton: 'all' or 'base_xy' (the base's x, y only)
   max_robot_step: 0.2       # Gauss-Newton: m (rad) a robot coordinate may move per step; null = no limit
   joint_rounds: 3           # Gauss-Newton: robot/human block rounds of a joint solve
+  # Gauss-Newton, goal-only problems (control + goal): after each linearisation,
+  # up to this many further steps on the goal rows corrected along each step
+  # taken (Broyden). One rollout each, no backward pass; 0 = off.
+  secant_steps: 2
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

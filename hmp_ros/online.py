@@ -785,22 +785,27 @@ class OnlinePredictor:
 
         start = time.perf_counter()
         rollout = self.predictor.prepare(history)
-        network = rollout.predict(horizon).detach().cpu().to(torch.float64)
+        solving = self.optimise and (goal is not None or scene is not None)
+        network = None
+        if not solving:
+            network = rollout.predict(horizon).detach().cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
-        future = network
 
         optimised = fell_back = warm_started = False
         warm_shift = 0
         solve_time, summary = 0.0, None
         reason = ''
+        states = None
         if not self.optimise:
             reason = 'optimisation off'
-        elif goal is None and scene is None:
+        elif not solving:
             reason = 'no goal and no obstacles'
         else:
+            # The network's own prediction comes out of the solver's first batched
+            # pass (one row more), not from a rollout of its own: solve_time holds it.
             start = time.perf_counter()
-            states, result, warm_started = self._solve(track, rollout, history, network, newest,
-                                                       horizon, scene, goal, goal_index)
+            states, result, warm_started, network = self._solve(
+                track, rollout, history, newest, horizon, scene, goal, goal_index)
             warm_shift = track.warm.shift if warm_started else 0
             solve_time = time.perf_counter() - start
             summary = result.summary()
@@ -811,7 +816,8 @@ class OnlinePredictor:
                 # prediction rather than an unchecked start point.
                 fell_back, reason = True, f'no progress within the budget: {result.reason}'
             else:
-                optimised, future = True, states
+                optimised = True
+        future = states if optimised else network
         with torch.no_grad():
             key_points = self.human.torch_key_points(future, 'expmap').numpy()
         goal_error = None
@@ -824,8 +830,9 @@ class OnlinePredictor:
                           warm_started, warm_shift, summary, reason,
                           state_layout.expmap_to_urdf(network.numpy()), goal_error)
 
-    def _solve(self, track: _Track, rollout, history: np.ndarray, network: torch.Tensor,
-               newest: int, horizon: int, scene: Optional[Scene], goal, goal_index: int):
+    def _solve(self, track: _Track, rollout, history: np.ndarray, newest: int, horizon: int,
+               scene: Optional[Scene], goal, goal_index: int):
+        """(optimised states or None, SolveResult, warm-started, network prediction)."""
         predictor, human = self.predictor, self.human
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
@@ -836,8 +843,15 @@ class OnlinePredictor:
             start_points = human.torch_key_points(
                 torch.as_tensor(history[-1:], dtype=dtype), 'expmap')[0]
         task = HumanTask(rollout, key_points_fn, horizon, goal=goal, goal_index=goal_index,
-                         start_points=start_points, batched=True, reference_states=network)
+                         start_points=start_points, batched=True)
         problem = MotionProblem(self.config, task, scene=scene, dtype=dtype)
+
+        def network() -> torch.Tensor:
+            # Filled in by the solver's first pass (Gauss-Newton), else one rollout.
+            out = task.reference_states if task.reference_states is not None \
+                else rollout.predict(horizon)
+            return out.detach().cpu().to(torch.float64)
+
         init = None
         if track.warm.available and track.warm_stamp is not None:
             # Frames the history advanced since the cycle that produced the warm start.
@@ -847,9 +861,10 @@ class OnlinePredictor:
         if result.fell_back:
             track.warm.reset()
             track.warm_stamp = None
-            return None, result, init is not None
+            return None, result, init is not None, network()
         if result.no_progress:      # keep the warm start for the next cycle
-            return None, result, init is not None
+            return None, result, init is not None, network()
         track.warm.update(result.variables)
         track.warm_stamp = newest
-        return result.aux['states'].detach().cpu().to(torch.float64), result, init is not None
+        return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
+                network())

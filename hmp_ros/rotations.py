@@ -186,16 +186,23 @@ def unwrap_expmap(expmaps: np.ndarray, axis: int = 0) -> np.ndarray:
     takes whichever of ``r + 2 pi k r/|r|`` lies closest to its predecessor.
     """
     seq = np.moveaxis(np.array(expmaps, dtype=np.float64, copy=True), axis, 0)
+    if seq.shape[0] < 2:
+        return np.moveaxis(seq, 0, axis)
+    # Candidates k = 0, -2, -1, 1, 2 of every frame at once; the loop over frames
+    # (each depends on the choice before it) then only picks. The first of equally
+    # close candidates wins, k = 0 first; near-zero rotations keep k = 0.
+    shifts = np.array([0.0, -2.0, -1.0, 1.0, 2.0])[:, None, None] * (2 * math.pi)
+    angle = np.sqrt(np.einsum('...i,...i->...', seq, seq))[..., None]
+    unit = seq / np.maximum(angle, 1e-12)
+    rows = np.arange(int(np.prod(seq.shape[1:-1], dtype=np.int64)))
+    flat_cands = (seq.reshape(seq.shape[0], 1, -1, 3)
+                  + shifts[None] * unit.reshape(seq.shape[0], 1, -1, 3))   # (L, 5, N, 3)
+    frozen = (angle.reshape(seq.shape[0], -1) <= 1e-12)                  # (L, N)
+    out = seq.reshape(seq.shape[0], -1, 3)
     for t in range(1, seq.shape[0]):
-        cur, prev = seq[t], seq[t - 1]
-        angle = np.linalg.norm(cur, axis=-1, keepdims=True)
-        unit = cur / np.maximum(angle, 1e-12)
-        best, best_dist = cur, np.linalg.norm(cur - prev, axis=-1, keepdims=True)
-        for k in (-2, -1, 1, 2):
-            cand = cur + 2 * math.pi * k * unit
-            dist = np.linalg.norm(cand - prev, axis=-1, keepdims=True)
-            take = (dist < best_dist) & (angle > 1e-12)
-            best = np.where(take, cand, best)
-            best_dist = np.where(take, dist, best_dist)
-        seq[t] = best
+        diff = flat_cands[t] - out[t - 1]                                 # (5, N, 3)
+        dist = np.einsum('knd,knd->kn', diff, diff)
+        dist[1:, frozen[t]] = np.inf
+        out[t] = flat_cands[t, dist.argmin(axis=0), rows]
+    seq = out.reshape(seq.shape)
     return np.moveaxis(seq, 0, axis)

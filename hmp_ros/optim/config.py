@@ -73,6 +73,8 @@ class SolverConfig:
     delta_channels: str = 'all'             # 'all' or 'base_xy' (x, y of the base only)
     joint_rounds: int = 3                   # robot/human block rounds of a joint solve
     max_robot_step: Optional[float] = 0.2   # m (rad) a robot coordinate may move per step; None: no limit
+    secant_steps: int = 2                   # goal-only problems: steps per linearisation on a
+                                            # Broyden-updated goal Jacobian (one rollout each)
 
 
 @dataclass(frozen=True)
@@ -203,8 +205,10 @@ def _check(cls, name, value, key):
             return value
         if name in ('max_evaluations', 'wall_time', 'max_robot_step') and value is None:
             return None
-        integer = name in ('max_iterations', 'max_evaluations', 'history_size', 'joint_rounds')
-        return _number(value, key, positive=name != 'damping', nonnegative=True, integer=integer)
+        integer = name in ('max_iterations', 'max_evaluations', 'history_size', 'joint_rounds',
+                           'secant_steps')
+        return _number(value, key, positive=name not in ('damping', 'secant_steps'),
+                       nonnegative=True, integer=integer)
     # OptimizationConfig scalars
     if name == 'smoothness':
         if value not in SMOOTHNESS_VARIANTS:

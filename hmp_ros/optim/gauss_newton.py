@@ -293,8 +293,23 @@ def _linearise(problem: 'MotionProblem', layout: _Layout, z, x) -> _Linearisatio
         else:
             n_goal = problem._human_goal.numel() if has_goal else 0
             extra = delta.unsqueeze(0).repeat(n_goal, 1, 1)
-        d_batch = torch.cat((delta.unsqueeze(0), extra)).requires_grad_(True)
+        rows = [delta.unsqueeze(0), extra]
+        # The network's own prediction (delta = 0), if the task does not have it
+        # yet, as one more row of the same pass: a batch row costs far less than
+        # a rollout of its own (the weights, not the batch, bound a step).
+        reference_row = None
+        if human.reference_states is None and human.batched:
+            if bool(delta.any()):
+                reference_row = 1 + extra.shape[0]
+                rows.append(torch.zeros_like(delta).unsqueeze(0))
+            else:
+                reference_row = 0
+        d_batch = torch.cat(rows).requires_grad_(True)
         states_b = human.batch_rollout(d_batch).to(dtype)
+        if reference_row is not None:
+            human.reference_states = states_b[reference_row].detach().clone()
+        if reference_row is not None and reference_row > 0:
+            states_b = states_b[:reference_row]
         states0 = states_b[0]
         variables['delta'] = d_batch[0]
     x_leaf = None
@@ -326,7 +341,7 @@ def _linearise(problem: 'MotionProblem', layout: _Layout, z, x) -> _Linearisatio
         dims = problem._human_goal.numel()
         goal_rows = torch.zeros(dims, layout.n, dtype=torch.float64)
         if n_goal:
-            j = layout.z_rows(d_batch.grad[1:].to(torch.float64)) * scale
+            j = layout.z_rows(d_batch.grad[1:1 + n_goal].to(torch.float64)) * scale
             goal_rows[:, :layout.nz] = j.reshape(n_goal, -1)
         else:
             with torch.no_grad():
@@ -502,6 +517,34 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                     break
                 mu = min(mu * MU_GROWTH, MU_MAX)
             iterations += 1
+            if accepted and config.secant_steps and _goal_only(problem, layout):
+                # Cheap further steps on the same linearisation: the goal rows are
+                # corrected along each step taken (Broyden), the rest of the model
+                # is exact; each step costs one rollout, not a backward pass.
+                rows, step, before = lin.rows, d, lin.evaluation
+                for _ in range(config.secant_steps):
+                    if evaluations >= max_evals or over_budget(t_eval):
+                        break
+                    secant = _secant_model(problem, layout, prior, rows, step, before,
+                                           best_ev, best_v)
+                    if secant is None:
+                        break
+                    step = _step(prior, secant, mu, config.max_robot_step)
+                    trial = v + step
+                    t0 = time.perf_counter()
+                    with torch.no_grad():
+                        zz, xx = layout.split(trial)
+                        ev = _detached(problem.evaluate(layout.variables(zz, xx, dtype)))
+                    t_eval = time.perf_counter() - t0
+                    evaluations += 1
+                    value = float(ev.total)
+                    if not (math.isfinite(value) and value < best_cost):
+                        break
+                    small = best_cost - value <= config.tolerance_cost * max(best_cost, 1e-12)
+                    before, rows = best_ev, secant.rows
+                    v, best_v, best_ev, best_cost = trial, trial, ev, value
+                    if small:
+                        break
             if not accepted:
                 if evaluations >= max_evals:
                     status, reason = 'max_evaluations', f'evaluation budget of {max_evals} reached'
@@ -527,6 +570,41 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
 class _Fallback(Exception):
     pass
+
+
+def _goal_only(problem: 'MotionProblem', layout: _Layout) -> bool:
+    """Whether the cost is control + human goal alone (the rows then hold all of it)."""
+    w = problem.config.weights
+    return (layout.nz > 0 and layout.nx == 0 and not layout.finite_differences
+            and problem.robot is None and problem._human_goal is not None and w.goal > 0
+            and (problem.scene is None or w.obstacle == 0))
+
+
+def _goal_point(problem: 'MotionProblem', ev: Evaluation) -> torch.Tensor:
+    dims = problem._human_goal.numel()
+    return ev.aux['key_points'][-1, problem.human.goal_index, :dims].to(torch.float64)
+
+
+def _secant_model(problem: 'MotionProblem', layout: _Layout, prior: _Prior, rows: torch.Tensor,
+                  step: torch.Tensor, before: Evaluation, after: Evaluation,
+                  v: torch.Tensor) -> Optional[_Linearisation]:
+    """The Gauss-Newton model at ``v`` (= the point of ``before`` + ``step``, evaluated
+    in ``after``) from the goal rows of the point before: Broyden's rank-one
+    correction makes the rows reproduce the goal point's actual change along
+    ``step``; the control term is exact (linear). Goal-only problems."""
+    size = float(step @ step)
+    if not size > 0:
+        return None
+    scale = math.sqrt(2 * problem.config.weights.goal)
+    p_before, p_after = _goal_point(problem, before), _goal_point(problem, after)
+    rows = rows + torch.outer(scale * (p_after - p_before) - rows @ step, step) / size
+    z, _ = layout.split(v)
+    control = torch.einsum('ij,jc->ic', prior.mz, z.to(torch.float64)).reshape(-1)
+    target = problem._human_goal.reshape(-1).to(torch.float64)
+    grad = control + rows.T @ (scale * (p_after - target))
+    if not (torch.isfinite(grad).all() and torch.isfinite(rows).all()):
+        return None
+    return _Linearisation(float(after.total), grad, rows, after)
 
 
 def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],

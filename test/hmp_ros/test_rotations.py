@@ -82,6 +82,29 @@ def test_gimbal_lock_of_euler_chain(b):
     assert_same_rotation(rot.euler_xyz_to_matrix(angles), m, atol=1e-7)
 
 
+def test_unwrap_picks_per_frame_the_branch_closest_to_the_frame_before():
+    # The rule, one frame and one rotation at a time: of r + 2 pi k r/|r| (|k| <= 2)
+    # the closest to the previous (already unwrapped) frame, k = 0 on ties and for
+    # rotations of angle ~0. Batched along other axes, the result is the same.
+    rng = np.random.default_rng(4)
+    seq = rng.normal(0.0, 2.5, (12, 4, 3))
+    seq[3, 1] = 0.0
+    out = rot.unwrap_expmap(seq, axis=0)
+    expected = seq.copy()
+    for t in range(1, seq.shape[0]):
+        for j in range(seq.shape[1]):
+            r = seq[t, j]
+            angle = np.linalg.norm(r)
+            options = [r] if angle <= 1e-12 else \
+                [r + 2 * np.pi * k * r / angle for k in (0, -2, -1, 1, 2)]
+            dist = [np.linalg.norm(c - expected[t - 1, j]) for c in options]
+            expected[t, j] = options[int(np.argmin(dist))]
+    np.testing.assert_allclose(out, expected, atol=1e-12)
+    moved = rot.unwrap_expmap(np.moveaxis(seq, 0, 1), axis=1)
+    np.testing.assert_allclose(np.moveaxis(moved, 1, 0), out, atol=1e-12)
+    assert rot.unwrap_expmap(seq[:1]).shape == (1, 4, 3)
+
+
 def test_unwrap_makes_sequences_continuous():
     # A rotation about a fixed axis through +-pi: the canonical exp-map jumps.
     axis = np.array([0.0, 0.6, 0.8])

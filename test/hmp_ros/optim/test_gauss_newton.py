@@ -37,7 +37,8 @@ def test_reaches_the_reference_optimum_in_far_fewer_rollouts(standing_gru, key_p
     roll, _ = standing_gru
     goal = wrist_goal(roll, key_points, 20)
     reference = solve(roll, key_points, 20, goal, LBFGS)
-    result = solve(roll, key_points, 20, goal, GN)
+    # Linearisations and their trial rollouts only (a secant step is one more rollout).
+    result = solve(roll, key_points, 20, goal, GN.with_solver(secant_steps=0))
     assert not result.fell_back and result.status == 'converged'
     assert result.cost_final <= 1.02 * reference.cost_final
     assert result.evaluations * 2 <= reference.evaluations
@@ -61,12 +62,49 @@ def test_batched_rollout_gives_the_same_solve(shipped, make_history, key_points)
     kp = lambda s: key_points(s.double()).float()  # noqa: E731
     with torch.no_grad():
         goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.0, -0.15, 0.25])).numpy()
-    cfg = GN.with_solver(max_iterations=3)
+    cfg = GN.with_solver(max_iterations=3, secant_steps=0)
     batched = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
     rows = solve(roll, kp, 30, goal, cfg, batched=False, dtype=torch.float32)
     assert batched.iterations == rows.iterations == 3
     assert batched.cost_final == pytest.approx(rows.cost_final, rel=1e-3)
     assert batched.cost_final < 0.05 * batched.cost_initial
+
+
+def test_secant_steps_lower_the_cost_for_a_rollout_each(shipped, make_history, key_points):
+    # One linearisation (a backward pass) each; the secant steps then cost one
+    # plain rollout apiece and must bring the cost further down.
+    history = make_history(30, speed=0.03)
+    roll = shipped.prepare(history)
+    kp = lambda s: key_points(s.double()).float()  # noqa: E731
+    with torch.no_grad():
+        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.1, -0.25, 0.3])).numpy()
+    plain = solve(roll, kp, 30, goal, GN.with_solver(max_iterations=1, max_evaluations=2),
+                  batched=True, dtype=torch.float32)
+    secant = solve(roll, kp, 30, goal, GN.with_solver(max_iterations=1, max_evaluations=4,
+                                                      secant_steps=2),
+                   batched=True, dtype=torch.float32)
+    assert plain.iterations == secant.iterations == 1
+    assert plain.evaluations == 2 and secant.evaluations > 2
+    assert secant.cost_final < 0.7 * plain.cost_final, (plain.cost_final, secant.cost_final)
+    # what is returned is the rollout of what is returned
+    with torch.no_grad():
+        again = roll(secant.variables['delta'].float())
+    torch.testing.assert_close(secant.aux['states'].float(), again, rtol=1e-4, atol=1e-5)
+
+
+def test_the_first_pass_also_gives_the_network_prediction(shipped, make_history, key_points):
+    # A warm start (delta != 0) without the network's own prediction: the solver
+    # computes it as one more row of its first batched pass.
+    history = make_history(30, speed=0.03)
+    roll = shipped.prepare(history)
+    kp = lambda s: key_points(s.double()).float()  # noqa: E731
+    with torch.no_grad():
+        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.0, -0.1, 0.2])).numpy()
+    task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
+    warm = {'delta': torch.full((30, 66), 1e-3)}
+    MotionProblem(GN.with_solver(max_iterations=1), task, dtype=torch.float32).solve(warm)
+    assert task.reference_states is not None
+    torch.testing.assert_close(task.reference_states, roll.predict(30), rtol=1e-4, atol=1e-5)
 
 
 def test_knots_give_a_piecewise_linear_delta_that_still_reaches_the_goal(standing_gru, key_points):

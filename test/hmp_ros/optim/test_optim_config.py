@@ -31,6 +31,8 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'human_robot': {'form': 'barrier'}}, 'human_robot: form must be one of'),
     ({'human_robot': {'planar': 1}}, 'planar must be true or false'),
     ({'solver': {'max_iterations': 2.5}}, 'max_iterations must be an integer'),
+    ({'solver': {'secant_steps': -1}}, 'secant_steps must not be negative'),
+    ({'solver': {'secant_steps': 1.5}}, 'secant_steps must be an integer'),
     ({'solver': {'line_search': 'armijo'}}, "line_search must be 'strong_wolfe' or null"),
     ({'solver': {'wall_time': float('inf')}}, 'wall_time must be finite'),
     ({'weights': {'goal': True}}, 'goal must be a number'),
