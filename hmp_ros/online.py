@@ -811,6 +811,10 @@ class OnlinePredictor:
             summary = result.summary()
             if result.fell_back:
                 fell_back, reason = True, f'solver fell back: {result.reason}'
+            elif result.no_progress and states is not None:
+                # The previous cycle's solution, evaluated now: optimised, not improved.
+                optimised, reason = True, f'warm start kept, no step within the budget: ' \
+                                          f'{result.reason}'
             elif result.no_progress:
                 # The budget ended before the first step: publish the network's own
                 # prediction rather than an unchecked start point.
@@ -857,14 +861,21 @@ class OnlinePredictor:
             # Frames the history advanced since the cycle that produced the warm start.
             track.warm.shift = max(0, int(round((newest - track.warm_stamp) / self.frame_ns)))
             init = track.warm.initial(horizon)
-        result = problem.solve(init)
+        rows = track.warm.initial_goal_rows(horizon) if init is not None else None
+        result = problem.solve(init, goal_rows=rows)
         if result.fell_back:
             track.warm.reset()
             track.warm_stamp = None
             return None, result, init is not None, network()
-        if result.no_progress:      # keep the warm start for the next cycle
+        if result.no_progress and init is not None and 'states' in result.aux:
+            # No step within the budget, but the start point is the previous cycle's
+            # solution, evaluated on this cycle's history and goal: keep it.
+            track.warm_stamp = newest
+            track.warm.update(result.variables, result.goal_rows)
+            return result.aux['states'].detach().cpu().to(torch.float64), result, True, network()
+        if result.no_progress:
             return None, result, init is not None, network()
-        track.warm.update(result.variables)
+        track.warm.update(result.variables, result.goal_rows)
         track.warm_stamp = newest
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
                 network())

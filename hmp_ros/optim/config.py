@@ -75,6 +75,8 @@ class SolverConfig:
     max_robot_step: Optional[float] = 0.2   # m (rad) a robot coordinate may move per step; None: no limit
     secant_steps: int = 2                   # goal-only problems: steps per linearisation on a
                                             # Broyden-updated goal Jacobian (one rollout each)
+    carry_goal_rows: bool = True            # goal-only problems: a solve starts from the goal rows
+                                            # of the previous cycle's (no backward pass)
 
 
 @dataclass(frozen=True)
@@ -186,6 +188,10 @@ def _check(cls, name, value, key):
             raise ConfigError(f'{key} must be in [0, 1], got {value!r}')
         return value
     if cls is SolverConfig:
+        if name == 'carry_goal_rows':
+            if not isinstance(value, bool):
+                raise ConfigError(f'{key} must be true or false, got {value!r}')
+            return value
         if name == 'delta_channels':
             if value not in DELTA_CHANNELS:
                 raise ConfigError(f'{key} must be one of {DELTA_CHANNELS}, got {value!r}')

@@ -444,8 +444,15 @@ def _channels(config: SolverConfig) -> Tuple[int, ...]:
 
 def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
                        fallback: Mapping[str, torch.Tensor],
-                       config: SolverConfig = SolverConfig()) -> SolveResult:
-    """Minimise ``problem`` from ``init``; see the module docstring."""
+                       config: SolverConfig = SolverConfig(),
+                       goal_rows: Optional[torch.Tensor] = None) -> SolveResult:
+    """Minimise ``problem`` from ``init``; see the module docstring.
+
+    ``goal_rows``: the previous cycle's :attr:`SolveResult.goal_rows`. With
+    ``config.carry_goal_rows`` a goal-only solve then starts from them (one
+    plain rollout at ``init``) instead of a linearisation; if that first step
+    does not lower the cost, the solve linearises as usual.
+    """
     if problem.optimize_human and problem.optimize_robot:
         return _solve_blocks(problem, init, fallback, config)
     start = time.perf_counter()
@@ -457,6 +464,12 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     basis = knot_basis(problem.horizon, knots) if problem.optimize_human else None
     layout = _Layout(problem, basis, channels)
     prior = _Prior(layout, problem)
+    goal_only = _goal_only(problem, layout)
+    carried = None
+    if goal_only and config.carry_goal_rows and goal_rows is not None \
+            and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
+            and bool(torch.isfinite(goal_rows).all()):
+        carried = goal_rows.to(torch.float64)
     z = layout.z_from_delta(init['delta'].to(dtype)) if layout.nz else None
     x = init['x'].to(dtype) if layout.nx else None
     max_evals = config.max_evaluations or int(math.ceil(2.5 * config.max_iterations)) + 1
@@ -466,11 +479,34 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     cost_initial = math.nan
     best_v = best_ev = None
     best_cost = math.inf
+    model_rows = None      # goal rows at best_v (goal-only problems)
     t_lin = t_eval = 0.0   # measured durations of a linearisation and of an evaluation
 
     def over_budget(extra: float) -> bool:
         return (config.wall_time is not None
                 and time.perf_counter() - start + extra > config.wall_time)
+
+    batched_trials = layout.nx == 0 and problem.human is not None and problem.human.batched
+
+    def evaluate(v0: torch.Tensor, step: torch.Tensor
+                 ) -> Tuple[torch.Tensor, torch.Tensor, Evaluation, float]:
+        """The best of v0 + s * step, s in TRIAL_SCALES (one batched rollout), or of
+        v0 + step alone: (point, step taken, evaluation, cost)."""
+        nonlocal t_eval, evaluations
+        t0 = time.perf_counter()
+        scales = TRIAL_SCALES if batched_trials else (1.0,)
+        with torch.no_grad():
+            if len(scales) == 1:
+                zz, xx = layout.split(v0 + step)
+                found = [_detached(problem.evaluate(layout.variables(zz, xx, dtype)))]
+            else:
+                found = _evaluate_batch(problem, layout, [v0 + s * step for s in scales], dtype)
+        t_eval = time.perf_counter() - t0
+        evaluations += 1
+        costs_found = [float(ev.total) for ev in found]
+        finite = [i for i, c in enumerate(costs_found) if math.isfinite(c)]
+        i = min(finite, key=lambda j: costs_found[j]) if finite else 0
+        return v0 + scales[i] * step, scales[i] * step, found[i], costs_found[i]
 
     v = layout.flat(z, x)
     try:
@@ -486,8 +522,14 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 break
             t0 = time.perf_counter()
             zz, xx = layout.split(v)
-            lin = _linearise(problem, layout, zz, xx)
-            t_lin = time.perf_counter() - t0
+            from_carried = carried is not None
+            if from_carried:
+                lin = _carried_linearisation(problem, layout, prior, zz, v, carried)
+                t_eval = time.perf_counter() - t0
+                carried = None
+            else:
+                lin = _linearise(problem, layout, zz, xx)
+                t_lin = time.perf_counter() - t0
             evaluations += 1
             if not math.isfinite(lin.cost) or not torch.isfinite(lin.grad).all() \
                     or not torch.isfinite(lin.rows).all():
@@ -495,53 +537,45 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             if best_v is None:
                 cost_initial = lin.cost
                 best_v, best_ev, best_cost = v, lin.evaluation, lin.cost
+            if goal_only:
+                model_rows = lin.rows
             accepted = False
-            for attempt in range(MAX_RETRIES):
+            # A carried model gets one try: if its step fails, linearise exactly.
+            for attempt in range(1 if from_carried else MAX_RETRIES):
                 # A solve always gets its first trial step, whatever the clock says.
                 first = iterations == 0 and attempt == 0
                 if evaluations >= max_evals or (over_budget(t_eval) and not first):
                     break
                 d = _step(prior, lin, mu, config.max_robot_step)
-                trial = v + d
-                t0 = time.perf_counter()
-                with torch.no_grad():
-                    zz, xx = layout.split(trial)
-                    ev = _detached(problem.evaluate(layout.variables(zz, xx, dtype)))
-                t_eval = time.perf_counter() - t0
-                evaluations += 1
-                value = float(ev.total)
+                trial, d, ev, value = evaluate(v, d)
                 if math.isfinite(value) and value < lin.cost:
                     accepted = True
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
                     mu = max(mu / 3, MU_MIN)
                     break
                 mu = min(mu * MU_GROWTH, MU_MAX)
+            if from_carried and not accepted:
+                # Not carried on: the next solve linearises (if this one cannot).
+                model_rows = None
+                continue
             iterations += 1
-            if accepted and config.secant_steps and _goal_only(problem, layout):
+            if accepted and goal_only:
+                model_rows = _broyden(problem, lin.rows, d, lin.evaluation, best_ev)
                 # Cheap further steps on the same linearisation: the goal rows are
                 # corrected along each step taken (Broyden), the rest of the model
                 # is exact; each step costs one rollout, not a backward pass.
-                rows, step, before = lin.rows, d, lin.evaluation
                 for _ in range(config.secant_steps):
                     if evaluations >= max_evals or over_budget(t_eval):
                         break
-                    secant = _secant_model(problem, layout, prior, rows, step, before,
-                                           best_ev, best_v)
-                    if secant is None:
+                    model = _model_at(problem, layout, prior, model_rows, best_ev, best_v)
+                    if model is None:
                         break
-                    step = _step(prior, secant, mu, config.max_robot_step)
-                    trial = v + step
-                    t0 = time.perf_counter()
-                    with torch.no_grad():
-                        zz, xx = layout.split(trial)
-                        ev = _detached(problem.evaluate(layout.variables(zz, xx, dtype)))
-                    t_eval = time.perf_counter() - t0
-                    evaluations += 1
-                    value = float(ev.total)
+                    step = _step(prior, model, mu, config.max_robot_step)
+                    trial, step, ev, value = evaluate(v, step)
                     if not (math.isfinite(value) and value < best_cost):
                         break
                     small = best_cost - value <= config.tolerance_cost * max(best_cost, 1e-12)
-                    before, rows = best_ev, secant.rows
+                    model_rows = _broyden(problem, model_rows, step, best_ev, ev)
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
                     if small:
                         break
@@ -564,12 +598,32 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                                 reason or 'no evaluation')
     zz, xx = layout.split(best_v)
     values = {k: t.detach().clone() for k, t in layout.variables(zz, xx, dtype).items()}
+    if model_rows is not None and not bool(torch.isfinite(model_rows).all()):
+        model_rows = None
     return SolveResult(status, iterations, evaluations, time.perf_counter() - start, cost_initial,
-                       best_cost, False, reason, values, _terms(best_ev), best_ev.aux)
+                       best_cost, False, reason, values, _terms(best_ev), best_ev.aux,
+                       model_rows)
 
 
 class _Fallback(Exception):
     pass
+
+
+# Shares of a step tried at once (one batched rollout: its cost is set by the
+# network's weights, hardly by the batch): a model that overshoots still
+# yields a lower cost within the same pass.
+TRIAL_SCALES = (1.0, 0.5, 0.25)
+
+
+def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) -> list:
+    """Evaluations of human-only points from one batched rollout."""
+    deltas = []
+    for point in points:
+        zz, _ = layout.split(point)
+        deltas.append(layout.delta(zz.to(dtype)))
+    states = problem.human.batch_rollout(torch.stack(deltas)).to(dtype)
+    return [_detached(problem.evaluate({'delta': d}, human_states=s))
+            for d, s in zip(deltas, states)]
 
 
 def _goal_only(problem: 'MotionProblem', layout: _Layout) -> bool:
@@ -585,26 +639,53 @@ def _goal_point(problem: 'MotionProblem', ev: Evaluation) -> torch.Tensor:
     return ev.aux['key_points'][-1, problem.human.goal_index, :dims].to(torch.float64)
 
 
-def _secant_model(problem: 'MotionProblem', layout: _Layout, prior: _Prior, rows: torch.Tensor,
-                  step: torch.Tensor, before: Evaluation, after: Evaluation,
-                  v: torch.Tensor) -> Optional[_Linearisation]:
-    """The Gauss-Newton model at ``v`` (= the point of ``before`` + ``step``, evaluated
-    in ``after``) from the goal rows of the point before: Broyden's rank-one
-    correction makes the rows reproduce the goal point's actual change along
-    ``step``; the control term is exact (linear). Goal-only problems."""
+def _broyden(problem: 'MotionProblem', rows: torch.Tensor, step: torch.Tensor,
+             before: Evaluation, after: Evaluation) -> torch.Tensor:
+    """Goal rows corrected (rank one) to reproduce the goal point's actual change
+    from ``before`` to ``after`` = before + ``step``: the rows at ``after``."""
     size = float(step @ step)
     if not size > 0:
-        return None
+        return rows
     scale = math.sqrt(2 * problem.config.weights.goal)
-    p_before, p_after = _goal_point(problem, before), _goal_point(problem, after)
-    rows = rows + torch.outer(scale * (p_after - p_before) - rows @ step, step) / size
+    change = scale * (_goal_point(problem, after) - _goal_point(problem, before))
+    return rows + torch.outer(change - rows @ step, step) / size
+
+
+def _model_at(problem: 'MotionProblem', layout: _Layout, prior: _Prior, rows: torch.Tensor,
+              ev: Evaluation, v: torch.Tensor) -> Optional[_Linearisation]:
+    """The Gauss-Newton model of a goal-only problem at ``v`` (evaluated in ``ev``)
+    from goal rows there: the control term is exact (linear), the goal term's
+    gradient is rows^T r."""
+    scale = math.sqrt(2 * problem.config.weights.goal)
     z, _ = layout.split(v)
     control = torch.einsum('ij,jc->ic', prior.mz, z.to(torch.float64)).reshape(-1)
     target = problem._human_goal.reshape(-1).to(torch.float64)
-    grad = control + rows.T @ (scale * (p_after - target))
+    grad = control + rows.T @ (scale * (_goal_point(problem, ev) - target))
     if not (torch.isfinite(grad).all() and torch.isfinite(rows).all()):
         return None
-    return _Linearisation(float(after.total), grad, rows, after)
+    return _Linearisation(float(ev.total), grad, rows, ev)
+
+
+def _carried_linearisation(problem: 'MotionProblem', layout: _Layout, prior: _Prior, z,
+                           v: torch.Tensor, rows: torch.Tensor) -> _Linearisation:
+    """The model at ``v`` from carried goal rows: one plain rollout (batched with
+    the network's own prediction when the task lacks it), no backward pass."""
+    human = problem.human
+    delta = layout.delta(z.detach().to(problem.dtype))
+    with torch.no_grad():
+        if human.reference_states is None and human.batched and bool(delta.any()):
+            states = human.batch_rollout(torch.stack((delta, torch.zeros_like(delta))))
+            human.reference_states = states[1].detach().clone()
+            states = states[0]
+        else:
+            states = human.batch_rollout(delta.unsqueeze(0))[0]
+            if human.reference_states is None and not bool(delta.any()):
+                human.reference_states = states.detach().clone()
+        ev = _detached(problem.evaluate({'delta': delta}, human_states=states.to(problem.dtype)))
+    model = _model_at(problem, layout, prior, rows, ev, v)
+    if model is None:
+        raise _Fallback('non-finite carried goal model')
+    return model
 
 
 def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],

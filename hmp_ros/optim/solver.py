@@ -49,6 +49,9 @@ class SolveResult:
     variables: Variables   # detached solution (or the fallback)
     terms: Dict[str, float] = field(default_factory=dict)
     aux: Dict[str, torch.Tensor] = field(default_factory=dict)
+    # Gauss-Newton, goal-only problems: the goal rows (scaled residual Jacobian)
+    # at the returned variables, for the next cycle's solve (``goal_rows=``).
+    goal_rows: Optional[torch.Tensor] = None
 
     @property
     def no_progress(self) -> bool:
@@ -232,17 +235,43 @@ class WarmStart:
             raise ValueError(f'shift must not be negative, got {shift}')
         self.shift = shift
         self._previous: Optional[Variables] = None
+        # The goal rows (Gauss-Newton) the solution ended with: (m, T * C) over
+        # delta's steps, shifted as delta is by :meth:`initial_goal_rows`.
+        self.goal_rows: Optional[torch.Tensor] = None
 
-    def update(self, variables: Mapping[str, torch.Tensor]) -> None:
-        """Remember a solution (e.g. ``result.variables``)."""
+    def update(self, variables: Mapping[str, torch.Tensor],
+               goal_rows: Optional[torch.Tensor] = None) -> None:
+        """Remember a solution (e.g. ``result.variables``, ``result.goal_rows``)."""
         self._previous = {k: v.detach().clone() for k, v in variables.items()}
+        self.goal_rows = None if goal_rows is None else goal_rows.detach()
 
     def reset(self) -> None:
         self._previous = None
+        self.goal_rows = None
 
     @property
     def available(self) -> bool:
         return self._previous is not None
+
+    def initial_goal_rows(self, horizon: int, shift: Optional[int] = None
+                          ) -> Optional[torch.Tensor]:
+        """The goal rows for the shifted solution of :meth:`initial`: column block t
+        is the old block t + shift (the step it now seeds), the last block repeated
+        where the old horizon ends. None without rows or for another layout."""
+        rows = self.goal_rows
+        if rows is None or self._previous is None or 'delta' not in self._previous:
+            return None
+        steps, channels = self._previous['delta'].shape
+        if rows.dim() != 2 or rows.shape[1] != steps * channels:   # e.g. rows over knots
+            return None
+        shift = self.shift if shift is None else int(shift)
+        blocks = rows.reshape(rows.shape[0], steps, -1)[:, shift:shift + horizon]
+        if blocks.shape[1] == 0:
+            return None
+        missing = horizon - blocks.shape[1]
+        if missing > 0:
+            blocks = torch.cat((blocks, blocks[:, -1:].expand(-1, missing, -1)), dim=1)
+        return blocks.reshape(rows.shape[0], -1).clone()
 
     def initial(self, horizon: int, robot_state: Optional[torch.Tensor] = None,
                 shift: Optional[int] = None) -> Optional[Variables]:

@@ -216,6 +216,31 @@ def test_goal_optimisation_moves_the_key_point_and_warm_starts_next_cycle(networ
     assert not online.step().optimised
 
 
+def test_a_carried_model_that_fails_keeps_the_warm_start_and_is_dropped(network, motion):
+    # No time for anything but the first trial: cycle 2 starts from cycle 1's goal
+    # rows; made to point the wrong way, their step fails. The previous solution,
+    # evaluated on the new frame, is published (not the network's prediction), and
+    # the next cycle linearises afresh.
+    online = OnlinePredictor(network, horizon=30, config=config(wall_time=1e-6), optimise=True)
+    fill(online, motion, 40)
+    plain = online.step()
+    goal = plain.key_points[-1, RWRIST] + np.array([0.25, -0.15, 0.2])
+    online.set_goal(goal, 'rWrist')
+    first = online.step()
+    assert first.optimised and first.solver['iterations'] == 1
+    track = online._tracks['default']
+    assert track.warm.goal_rows is not None
+    track.warm.goal_rows = -track.warm.goal_rows
+    fill(online, motion, 1, start=40)
+    second = online.step()
+    assert second.optimised and second.warm_started and second.solver['iterations'] == 0
+    assert second.reason.startswith('warm start kept')
+    network_error = np.linalg.norm(second.network_states_urdf[-1] - second.states_urdf[-1])
+    assert network_error > 1e-3          # not the network's own prediction
+    assert second.goal_error < np.linalg.norm(plain.key_points[-1, RWRIST] - goal)
+    assert track.warm.goal_rows is None
+
+
 def test_solver_fallback_keeps_the_unoptimised_prediction(network, motion):
     # A key point deep inside an obstacle with a huge alpha: exp(-alpha SDF) overflows,
     # the solver's guard falls back to delta = 0.

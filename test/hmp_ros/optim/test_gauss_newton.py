@@ -9,6 +9,7 @@ import torch
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.optim import HumanTask, MotionProblem, OptimizationConfig
 from hmp_ros.optim.experiments import optimize_goal_obstacle, plan_crossing
+from hmp_ros.optim import gauss_newton as gn
 from hmp_ros.optim.gauss_newton import knot_basis
 from hmp_ros.optim.rollouts import ConstantVelocityRollout
 from hmp_ros.resources import config_path
@@ -56,18 +57,30 @@ def shipped():
                                            / 'models' / 'hmp_default.safetensors')
 
 
-def test_batched_rollout_gives_the_same_solve(shipped, make_history, key_points):
+def test_batched_rollout_gives_the_same_linearisation(shipped, make_history, key_points):
+    # The Jacobian rows from one batched pass equal those of a rollout per row;
+    # the batched solve also tries several shares of each step in one pass.
     history = make_history(30, speed=0.03)
     roll = shipped.prepare(history)
     kp = lambda s: key_points(s.double()).float()  # noqa: E731
     with torch.no_grad():
         goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.0, -0.15, 0.25])).numpy()
     cfg = GN.with_solver(max_iterations=3, secant_steps=0)
+    delta = torch.full((30, 66), 2e-4)
+    found = {}
+    for batched in (True, False):
+        task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=batched)
+        problem = MotionProblem(cfg, task, dtype=torch.float32)
+        layout = gn._Layout(problem, None, tuple(range(66)))
+        found[batched] = gn._linearise(problem, layout, delta, None)
+    torch.testing.assert_close(found[True].grad, found[False].grad, rtol=1e-3, atol=1e-3)
+    torch.testing.assert_close(found[True].rows, found[False].rows, rtol=1e-3, atol=1e-3)
+    assert found[True].cost == pytest.approx(found[False].cost, rel=1e-5)
+    assert float(found[True].rows.abs().max()) > 1.0
     batched = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
     rows = solve(roll, kp, 30, goal, cfg, batched=False, dtype=torch.float32)
-    assert batched.iterations == rows.iterations == 3
-    assert batched.cost_final == pytest.approx(rows.cost_final, rel=1e-3)
     assert batched.cost_final < 0.05 * batched.cost_initial
+    assert rows.cost_final < 0.05 * rows.cost_initial
 
 
 def test_secant_steps_lower_the_cost_for_a_rollout_each(shipped, make_history, key_points):
@@ -90,6 +103,50 @@ def test_secant_steps_lower_the_cost_for_a_rollout_each(shipped, make_history, k
     with torch.no_grad():
         again = roll(secant.variables['delta'].float())
     torch.testing.assert_close(secant.aux['states'].float(), again, rtol=1e-4, atol=1e-5)
+
+
+class CountingRollout:
+    """A batched rollout that counts the passes autograd will differentiate."""
+
+    def __init__(self, roll):
+        self.roll, self.backward_passes, self.passes = roll, 0, 0
+
+    def __call__(self, delta):
+        self.passes += 1
+        self.backward_passes += int(torch.is_grad_enabled() and delta.requires_grad)
+        return self.roll(delta)
+
+
+def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_points):
+    # Cycle 1 linearises; cycle 2 (the goal moved 2 cm) starts from cycle 1's goal
+    # rows: no backward pass, one rollout for the start point, and the cost falls.
+    history = make_history(30, speed=0.03)
+    kp = lambda s: key_points(s.double()).float()  # noqa: E731
+    roll = shipped.prepare(history)
+    with torch.no_grad():
+        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.05, -0.1, 0.15])).numpy()
+    cfg = GN.with_solver(max_iterations=1, max_evaluations=2, secant_steps=0)
+    first = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
+    assert first.goal_rows is not None and first.goal_rows.shape == (3, 30 * 66)
+
+    def second(rows, config):
+        counting = CountingRollout(roll)
+        task = HumanTask(counting, kp, 30, goal=goal + np.array([0.02, 0.0, 0.0]),
+                         goal_index=WRIST, batched=True)
+        result = MotionProblem(config, task, dtype=torch.float32).solve(
+            first.variables, goal_rows=rows)
+        return result, counting
+
+    carried, counting = second(first.goal_rows, cfg)
+    assert counting.backward_passes == 0 and carried.iterations == 1
+    assert carried.cost_final < 0.5 * carried.cost_initial, (carried.cost_initial, carried.cost_final)
+    assert carried.goal_rows is not None
+    # Off, or with rows that point the wrong way: a linearisation (a backward pass).
+    _, counting = second(first.goal_rows, cfg.with_solver(carry_goal_rows=False))
+    assert counting.backward_passes == 1
+    wrong, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4))
+    assert counting.backward_passes == 1 and wrong.iterations == 1
+    assert wrong.cost_final < wrong.cost_initial
 
 
 def test_the_first_pass_also_gives_the_network_prediction(shipped, make_history, key_points):

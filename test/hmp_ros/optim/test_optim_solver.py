@@ -127,6 +127,25 @@ def test_warm_start_shifts_and_pads():
         WarmStart(shift=-1)
 
 
+def test_warm_start_goal_rows_shift_with_delta():
+    warm = WarmStart(shift=2)
+    delta = torch.zeros(5, 2, dtype=torch.float64)
+    rows = torch.arange(3 * 5 * 2, dtype=torch.float64).reshape(3, 10)
+    assert warm.initial_goal_rows(4) is None
+    warm.update({'delta': delta}, rows)
+    blocks = rows.reshape(3, 5, 2)
+    out = warm.initial_goal_rows(4).reshape(3, 4, 2)
+    # block t seeds step t + 2 of the old solution; past the old end, the last block
+    torch.testing.assert_close(out[:, :3], blocks[:, 2:])
+    torch.testing.assert_close(out[:, 3], blocks[:, -1])
+    assert warm.initial_goal_rows(4, shift=9) is None     # nothing of the old horizon left
+    warm.update({'delta': delta}, rows[:, :6])            # rows over another layout (knots)
+    assert warm.initial_goal_rows(4) is None
+    warm.update({'delta': delta}, rows)
+    warm.reset()
+    assert warm.initial_goal_rows(4) is None
+
+
 def human_in_a_ball(key_points):
     # float32 like the network; a person walking inside a ball of 1 m radius
     s0 = np.zeros(66)
