@@ -774,6 +774,7 @@ class PredictorNode(Node):
             if latest.solver is not None:
                 values['solver_status'] = latest.solver['status']
                 values['solver_iterations'] = latest.solver['iterations']
+                values['solver_linearisations'] = latest.solver.get('linearisations', 0)
             if latest.goal_error is not None:
                 values['goal_error_m'] = f'{latest.goal_error:.4f}'
         values.update({f'rejected_{k}': v for k, v in self.rejected.items()})

@@ -369,6 +369,10 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
         'goal_network_error_m_median': median(goal.network_goal_error),
         'goal_status': dict(goal.status),
         'goal_iterations_median': median(goal.iterations),
+        # Cycles whose solve needed no backward pass (it started from the goal rows
+        # the previous cycle ended with and their step lowered the cost).
+        'goal_cycles_without_linearisation': (sum(1 for n in goal.linearisations if n == 0)
+                                              / max(1, len(goal.linearisations))),
         'goal_fell_back': goal.fell_back, 'goal_not_optimised': goal.not_optimised,
         'goal_warm_started': goal.warm_started,
         'goal_cost_ratio_p95': percentiles(goal_ratios)['p95'],

@@ -129,6 +129,7 @@ class GoalRun:
     goal_error: List[float] = field(default_factory=list)   # m, of what would be published
     network_goal_error: List[float] = field(default_factory=list)   # m, unoptimised prediction
     iterations: List[int] = field(default_factory=list)
+    linearisations: List[int] = field(default_factory=list)   # backward passes per cycle
     status: Counter = field(default_factory=Counter)
     fell_back: int = 0
     not_optimised: int = 0
@@ -172,6 +173,7 @@ def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Optim
             run.network_goal_error.append(float(np.linalg.norm(network_points[0, goal_index] - goal)))
             summary = prediction.solver or {}
             run.iterations.append(int(summary.get('iterations', 0)))
+            run.linearisations.append(int(summary.get('linearisations', 0)))
             run.status[summary.get('status', 'none')] += 1
             run.fell_back += int(prediction.fell_back)
             run.not_optimised += int(not prediction.optimised)

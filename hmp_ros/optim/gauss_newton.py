@@ -480,6 +480,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     best_v = best_ev = None
     best_cost = math.inf
     model_rows = None      # goal rows at best_v (goal-only problems)
+    linearisations = 0
     t_lin = t_eval = 0.0   # measured durations of a linearisation and of an evaluation
 
     def over_budget(extra: float) -> bool:
@@ -530,6 +531,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             else:
                 lin = _linearise(problem, layout, zz, xx)
                 t_lin = time.perf_counter() - t0
+                linearisations += 1
             evaluations += 1
             if not math.isfinite(lin.cost) or not torch.isfinite(lin.grad).all() \
                     or not torch.isfinite(lin.rows).all():
@@ -602,7 +604,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
         model_rows = None
     return SolveResult(status, iterations, evaluations, time.perf_counter() - start, cost_initial,
                        best_cost, False, reason, values, _terms(best_ev), best_ev.aux,
-                       model_rows)
+                       model_rows, linearisations)
 
 
 class _Fallback(Exception):

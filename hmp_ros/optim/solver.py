@@ -52,6 +52,7 @@ class SolveResult:
     # Gauss-Newton, goal-only problems: the goal rows (scaled residual Jacobian)
     # at the returned variables, for the next cycle's solve (``goal_rows=``).
     goal_rows: Optional[torch.Tensor] = None
+    linearisations: int = 0   # Gauss-Newton: backward passes (a carried model needs none)
 
     @property
     def no_progress(self) -> bool:
@@ -72,6 +73,7 @@ class SolveResult:
                 'no_progress': self.no_progress,
                 'wall_time': self.wall_time, 'cost_initial': self.cost_initial,
                 'cost_final': self.cost_final, 'fell_back': self.fell_back, 'reason': self.reason,
+                'linearisations': self.linearisations,
                 'terms': dict(self.terms)}
 
 

@@ -139,6 +139,7 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
 
     carried, counting = second(first.goal_rows, cfg)
     assert counting.backward_passes == 0 and carried.iterations == 1
+    assert carried.linearisations == 0 and first.linearisations == 1
     assert carried.cost_final < 0.5 * carried.cost_initial, (carried.cost_initial, carried.cost_final)
     assert carried.goal_rows is not None
     # Off, or with rows that point the wrong way: a linearisation (a backward pass).
@@ -146,6 +147,7 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     assert counting.backward_passes == 1
     wrong, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4))
     assert counting.backward_passes == 1 and wrong.iterations == 1
+    assert wrong.linearisations == 1
     assert wrong.cost_final < wrong.cost_initial
 
 
