@@ -90,10 +90,12 @@ solver:
   # up to this many further steps on the goal rows corrected along each step
   # taken (Broyden). One rollout each, no backward pass; 0 = off.
   secant_steps: 2
-  # Gauss-Newton, goal-only problems, online: a cycle's solve starts from the
-  # goal rows the previous cycle ended with (one rollout, no backward pass); if
-  # that first step does not lower the cost, it linearises as usual.
-  carry_goal_rows: true
+  # Gauss-Newton, goal-only problems, online: up to this many consecutive cycles
+  # start from the goal rows the previous cycle ended with (one rollout, no
+  # backward pass) before one linearises again (the exact gradient keeps the
+  # iteration on the true optimum); a carried step that does not lower the
+  # cost also linearises. 0 = every cycle linearises.
+  carried_cycles: 10
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

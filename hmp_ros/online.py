@@ -861,7 +861,8 @@ class OnlinePredictor:
             # Frames the history advanced since the cycle that produced the warm start.
             track.warm.shift = max(0, int(round((newest - track.warm_stamp) / self.frame_ns)))
             init = track.warm.initial(horizon)
-        rows = track.warm.initial_goal_rows(horizon) if init is not None else None
+        rows = None if init is None else \
+            track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles)
         result = problem.solve(init, goal_rows=rows)
         if result.fell_back:
             track.warm.reset()
@@ -871,11 +872,11 @@ class OnlinePredictor:
             # No step within the budget, but the start point is the previous cycle's
             # solution, evaluated on this cycle's history and goal: keep it.
             track.warm_stamp = newest
-            track.warm.update(result.variables, result.goal_rows)
+            track.warm.update(result.variables, result.goal_rows, result.linearisations > 0)
             return result.aux['states'].detach().cpu().to(torch.float64), result, True, network()
         if result.no_progress:
             return None, result, init is not None, network()
-        track.warm.update(result.variables, result.goal_rows)
+        track.warm.update(result.variables, result.goal_rows, result.linearisations > 0)
         track.warm_stamp = newest
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
                 network())

@@ -75,8 +75,9 @@ class SolverConfig:
     max_robot_step: Optional[float] = 0.2   # m (rad) a robot coordinate may move per step; None: no limit
     secant_steps: int = 2                   # goal-only problems: steps per linearisation on a
                                             # Broyden-updated goal Jacobian (one rollout each)
-    carry_goal_rows: bool = True            # goal-only problems: a solve starts from the goal rows
-                                            # of the previous cycle's (no backward pass)
+    carried_cycles: int = 10                # goal-only problems, online: consecutive cycles that start
+                                            # from the previous cycle's goal rows (no backward pass)
+                                            # before one linearises again; 0 = off
 
 
 @dataclass(frozen=True)
@@ -188,10 +189,6 @@ def _check(cls, name, value, key):
             raise ConfigError(f'{key} must be in [0, 1], got {value!r}')
         return value
     if cls is SolverConfig:
-        if name == 'carry_goal_rows':
-            if not isinstance(value, bool):
-                raise ConfigError(f'{key} must be true or false, got {value!r}')
-            return value
         if name == 'delta_channels':
             if value not in DELTA_CHANNELS:
                 raise ConfigError(f'{key} must be one of {DELTA_CHANNELS}, got {value!r}')
@@ -212,8 +209,8 @@ def _check(cls, name, value, key):
         if name in ('max_evaluations', 'wall_time', 'max_robot_step') and value is None:
             return None
         integer = name in ('max_iterations', 'max_evaluations', 'history_size', 'joint_rounds',
-                           'secant_steps')
-        return _number(value, key, positive=name not in ('damping', 'secant_steps'),
+                           'secant_steps', 'carried_cycles')
+        return _number(value, key, positive=name not in ('damping', 'secant_steps', 'carried_cycles'),
                        nonnegative=True, integer=integer)
     # OptimizationConfig scalars
     if name == 'smoothness':

@@ -449,7 +449,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     """Minimise ``problem`` from ``init``; see the module docstring.
 
     ``goal_rows``: the previous cycle's :attr:`SolveResult.goal_rows`. With
-    ``config.carry_goal_rows`` a goal-only solve then starts from them (one
+    ``config.carried_cycles`` > 0 a goal-only solve then starts from them (one
     plain rollout at ``init``) instead of a linearisation; if that first step
     does not lower the cost, the solve linearises as usual.
     """
@@ -466,7 +466,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     prior = _Prior(layout, problem)
     goal_only = _goal_only(problem, layout)
     carried = None
-    if goal_only and config.carry_goal_rows and goal_rows is not None \
+    if goal_only and config.carried_cycles > 0 and goal_rows is not None \
             and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
             and bool(torch.isfinite(goal_rows).all()):
         carried = goal_rows.to(torch.float64)

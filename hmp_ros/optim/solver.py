@@ -240,28 +240,35 @@ class WarmStart:
         # The goal rows (Gauss-Newton) the solution ended with: (m, T * C) over
         # delta's steps, shifted as delta is by :meth:`initial_goal_rows`.
         self.goal_rows: Optional[torch.Tensor] = None
+        self.goal_rows_age = 0   # cycles since the rows came from a linearisation
 
     def update(self, variables: Mapping[str, torch.Tensor],
-               goal_rows: Optional[torch.Tensor] = None) -> None:
-        """Remember a solution (e.g. ``result.variables``, ``result.goal_rows``)."""
+               goal_rows: Optional[torch.Tensor] = None, linearised: bool = True) -> None:
+        """Remember a solution (e.g. ``result.variables``, ``result.goal_rows``;
+        ``linearised``: whether that solve linearised, ``result.linearisations > 0``)."""
         self._previous = {k: v.detach().clone() for k, v in variables.items()}
         self.goal_rows = None if goal_rows is None else goal_rows.detach()
+        self.goal_rows_age = 0 if linearised else self.goal_rows_age + 1
 
     def reset(self) -> None:
         self._previous = None
         self.goal_rows = None
+        self.goal_rows_age = 0
 
     @property
     def available(self) -> bool:
         return self._previous is not None
 
-    def initial_goal_rows(self, horizon: int, shift: Optional[int] = None
-                          ) -> Optional[torch.Tensor]:
+    def initial_goal_rows(self, horizon: int, shift: Optional[int] = None,
+                          max_age: Optional[int] = None) -> Optional[torch.Tensor]:
         """The goal rows for the shifted solution of :meth:`initial`: column block t
         is the old block t + shift (the step it now seeds), the last block repeated
-        where the old horizon ends. None without rows or for another layout."""
+        where the old horizon ends. None without rows, for another layout, or when
+        ``max_age`` cycles in a row have already been carried."""
         rows = self.goal_rows
         if rows is None or self._previous is None or 'delta' not in self._previous:
+            return None
+        if max_age is not None and self.goal_rows_age >= max_age:
             return None
         steps, channels = self._previous['delta'].shape
         if rows.dim() != 2 or rows.shape[1] != steps * channels:   # e.g. rows over knots

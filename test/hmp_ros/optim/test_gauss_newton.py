@@ -143,7 +143,7 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     assert carried.cost_final < 0.5 * carried.cost_initial, (carried.cost_initial, carried.cost_final)
     assert carried.goal_rows is not None
     # Off, or with rows that point the wrong way: a linearisation (a backward pass).
-    _, counting = second(first.goal_rows, cfg.with_solver(carry_goal_rows=False))
+    _, counting = second(first.goal_rows, cfg.with_solver(carried_cycles=0))
     assert counting.backward_passes == 1
     wrong, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4))
     assert counting.backward_passes == 1 and wrong.iterations == 1

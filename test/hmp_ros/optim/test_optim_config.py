@@ -33,6 +33,7 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'solver': {'max_iterations': 2.5}}, 'max_iterations must be an integer'),
     ({'solver': {'secant_steps': -1}}, 'secant_steps must not be negative'),
     ({'solver': {'secant_steps': 1.5}}, 'secant_steps must be an integer'),
+    ({'solver': {'carried_cycles': -2}}, 'carried_cycles must not be negative'),
     ({'solver': {'line_search': 'armijo'}}, "line_search must be 'strong_wolfe' or null"),
     ({'solver': {'wall_time': float('inf')}}, 'wall_time must be finite'),
     ({'weights': {'goal': True}}, 'goal must be a number'),

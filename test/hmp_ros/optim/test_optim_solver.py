@@ -142,6 +142,13 @@ def test_warm_start_goal_rows_shift_with_delta():
     warm.update({'delta': delta}, rows[:, :6])            # rows over another layout (knots)
     assert warm.initial_goal_rows(4) is None
     warm.update({'delta': delta}, rows)
+    # rows carried twice in a row (no linearisation since): not a third time with max_age 2
+    warm.update({'delta': delta}, rows, linearised=False)
+    assert warm.initial_goal_rows(4, max_age=2) is not None
+    warm.update({'delta': delta}, rows, linearised=False)
+    assert warm.initial_goal_rows(4, max_age=2) is None and warm.initial_goal_rows(4) is not None
+    warm.update({'delta': delta}, rows, linearised=True)
+    assert warm.initial_goal_rows(4, max_age=2) is not None
     warm.reset()
     assert warm.initial_goal_rows(4) is None
 
