@@ -822,8 +822,12 @@ class OnlinePredictor:
             else:
                 optimised = True
         future = states if optimised else network
-        with torch.no_grad():
-            key_points = self.human.torch_key_points(future, 'expmap').numpy()
+        if optimised and 'key_points' in result.aux:
+            # The solver evaluated these states: their key points are in its result.
+            key_points = result.aux['key_points'].detach().cpu().to(torch.float64).numpy()
+        else:
+            with torch.no_grad():
+                key_points = self.human.torch_key_points(future, 'expmap').numpy()
         goal_error = None
         if goal is not None:
             goal_error = float(np.linalg.norm(key_points[-1, goal_index, :goal.size] - goal))

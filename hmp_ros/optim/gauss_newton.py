@@ -489,25 +489,31 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
     batched_trials = layout.nx == 0 and problem.human is not None and problem.human.batched
 
-    def evaluate(v0: torch.Tensor, step: torch.Tensor
+    def evaluate(v0: torch.Tensor, model: _Linearisation, damping: float
                  ) -> Tuple[torch.Tensor, torch.Tensor, Evaluation, float]:
-        """The best of v0 + s * step, s in TRIAL_SCALES (one batched rollout), or of
-        v0 + step alone: (point, step taken, evaluation, cost)."""
+        """The best of the trial steps from ``v0`` (:data:`TRIAL_SCALES` of the
+        damped step, and the same step damped :data:`TRIAL_DAMPING` times more)
+        in one batched rollout, or the damped step alone:
+        (point, step taken, evaluation, cost)."""
         nonlocal t_eval, evaluations
         t0 = time.perf_counter()
-        scales = TRIAL_SCALES if batched_trials else (1.0,)
+        d = _step(prior, model, damping, config.max_robot_step)
+        steps = [d]
+        if batched_trials:
+            steps = [s * d for s in TRIAL_SCALES] + \
+                [_step(prior, model, damping * m, config.max_robot_step) for m in TRIAL_DAMPING]
         with torch.no_grad():
-            if len(scales) == 1:
-                zz, xx = layout.split(v0 + step)
+            if len(steps) == 1:
+                zz, xx = layout.split(v0 + d)
                 found = [_detached(problem.evaluate(layout.variables(zz, xx, dtype)))]
             else:
-                found = _evaluate_batch(problem, layout, [v0 + s * step for s in scales], dtype)
+                found = _evaluate_batch(problem, layout, [v0 + step for step in steps], dtype)
         t_eval = time.perf_counter() - t0
         evaluations += 1
         costs_found = [float(ev.total) for ev in found]
         finite = [i for i, c in enumerate(costs_found) if math.isfinite(c)]
         i = min(finite, key=lambda j: costs_found[j]) if finite else 0
-        return v0 + scales[i] * step, scales[i] * step, found[i], costs_found[i]
+        return v0 + steps[i], steps[i], found[i], costs_found[i]
 
     v = layout.flat(z, x)
     try:
@@ -548,8 +554,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 first = iterations == 0 and attempt == 0
                 if evaluations >= max_evals or (over_budget(t_eval) and not first):
                     break
-                d = _step(prior, lin, mu, config.max_robot_step)
-                trial, d, ev, value = evaluate(v, d)
+                trial, d, ev, value = evaluate(v, lin, mu)
                 if math.isfinite(value) and value < lin.cost:
                     accepted = True
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
@@ -572,8 +577,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                     model = _model_at(problem, layout, prior, model_rows, best_ev, best_v)
                     if model is None:
                         break
-                    step = _step(prior, model, mu, config.max_robot_step)
-                    trial, step, ev, value = evaluate(v, step)
+                    trial, step, ev, value = evaluate(v, model, mu)
                     if not (math.isfinite(value) and value < best_cost):
                         break
                     small = best_cost - value <= config.tolerance_cost * max(best_cost, 1e-12)
@@ -611,10 +615,12 @@ class _Fallback(Exception):
     pass
 
 
-# Shares of a step tried at once (one batched rollout: its cost is set by the
-# network's weights, hardly by the batch): a model that overshoots still
-# yields a lower cost within the same pass.
+# Trial steps tried at once (one batched rollout: its cost is set by the
+# network's weights, hardly by the batch): shares of the damped step, for a
+# model that overshoots, and the step damped this many times more (towards
+# the gradient), for a model whose direction is off (a carried one, say).
 TRIAL_SCALES = (1.0, 0.5, 0.25)
+TRIAL_DAMPING = (1e3, 1e6)
 
 
 def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) -> list:
@@ -624,8 +630,9 @@ def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) ->
         zz, _ = layout.split(point)
         deltas.append(layout.delta(zz.to(dtype)))
     states = problem.human.batch_rollout(torch.stack(deltas)).to(dtype)
-    return [_detached(problem.evaluate({'delta': d}, human_states=s))
-            for d, s in zip(deltas, states)]
+    points = problem.human.key_points_fn(states)           # one kinematics pass for all
+    return [_detached(problem.evaluate({'delta': d}, human_states=s, human_key_points=p))
+            for d, s, p in zip(deltas, states, points)]
 
 
 def _goal_only(problem: 'MotionProblem', layout: _Layout) -> bool:

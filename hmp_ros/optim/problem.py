@@ -191,11 +191,13 @@ class MotionProblem:
         return out
 
     # -------------------------------------------------------------- evaluation
-    def _human(self, delta: Optional[torch.Tensor], states: Optional[torch.Tensor] = None
-               ) -> Dict[str, torch.Tensor]:
+    def _human(self, delta: Optional[torch.Tensor], states: Optional[torch.Tensor] = None,
+               key_points: Optional[torch.Tensor] = None) -> Dict[str, torch.Tensor]:
         if states is not None:
             states = states.to(self.dtype)
-            return {'states': states, 'key_points': self.human.key_points_fn(states).to(self.dtype)}
+            if key_points is None:
+                key_points = self.human.key_points_fn(states)
+            return {'states': states, 'key_points': key_points.to(self.dtype)}
         if delta is None:
             if self._fixed_human is None:
                 with torch.no_grad():
@@ -267,12 +269,13 @@ class MotionProblem:
             out._w = out.config.weights
         return out
 
-    def evaluate(self, variables: Variables, human_states: Optional[torch.Tensor] = None
-                 ) -> Evaluation:
+    def evaluate(self, variables: Variables, human_states: Optional[torch.Tensor] = None,
+                 human_key_points: Optional[torch.Tensor] = None) -> Evaluation:
         """Total cost and its (unweighted) terms at ``variables``.
 
         ``human_states`` (T, 66), if given, are the rollout of ``variables['delta']``
-        computed by the caller (the Gauss-Newton solver batches it).
+        computed by the caller (the Gauss-Newton solver batches it), and
+        ``human_key_points`` (T, 9, 3), if given, their key points.
         """
         w, cfg = self._w, self.config
         terms: Dict[str, torch.Tensor] = {}
@@ -280,7 +283,7 @@ class MotionProblem:
         delta = variables.get('delta')
         points = None
         if self.human is not None:
-            human = self._human(delta, human_states)
+            human = self._human(delta, human_states, human_key_points)
             points = human['key_points']
             aux.update(human)
             if delta is not None and w.control > 0:
