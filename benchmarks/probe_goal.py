@@ -37,6 +37,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--clips', type=int, default=3)
     parser.add_argument('--content', default='walk')
+    parser.add_argument('--config', type=Path, default=None,
+                        help='optimisation YAML for the node (default: its own default)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
@@ -64,8 +66,10 @@ def main(argv=None) -> int:
                            and dataset.is_test_file(Path(n).stem))[:args.clips]
             tar.extractall(tmp, members=[tar.getmember(n) for n in names], filter='data')
             motions = dataset.load_motions([Path(tmp) / n for n in names], progress=False)
+    extra = [] if args.config is None else ['-p', f'config:={args.config.resolve()}']
     node = subprocess.Popen([sys.executable, '-m', 'hmp_ros_nodes.predictor_node', '--ros-args',
-                             '-p', 'optimise:=true', '-p', 'rate_hz:=30.0', '-p', 'plan:=false'])
+                             '-p', 'optimise:=true', '-p', 'rate_hz:=30.0', '-p', 'plan:=false']
+                            + extra)
     rclpy.init()
     probe = Node('hmp_goal_probe')
     states_pub = probe.create_publisher(JointState, '/human/joint_states', 50)
