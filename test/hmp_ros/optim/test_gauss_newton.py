@@ -57,14 +57,20 @@ def shipped():
                                            / 'models' / 'hmp_default.safetensors')
 
 
+def walking_goal(shipped, make_history, key_points, offset):
+    """The shipped network on a walking history; a wrist goal ``offset`` from its
+    own prediction's end; float32 key points."""
+    roll = shipped.prepare(make_history(30, speed=0.03))
+    kp = lambda s: key_points(s.double()).float()  # noqa: E731
+    with torch.no_grad():
+        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor(offset)).numpy()
+    return roll, kp, goal
+
+
 def test_batched_rollout_gives_the_same_linearisation(shipped, make_history, key_points):
     # The Jacobian rows from one batched pass equal those of a rollout per row;
     # the batched solve also tries several shares of each step in one pass.
-    history = make_history(30, speed=0.03)
-    roll = shipped.prepare(history)
-    kp = lambda s: key_points(s.double()).float()  # noqa: E731
-    with torch.no_grad():
-        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.0, -0.15, 0.25])).numpy()
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.0, -0.15, 0.25])
     cfg = GN.with_solver(max_iterations=3, secant_steps=0)
     delta = torch.full((30, 66), 2e-4)
     found = {}
@@ -86,11 +92,7 @@ def test_batched_rollout_gives_the_same_linearisation(shipped, make_history, key
 def test_secant_steps_lower_the_cost_for_a_rollout_each(shipped, make_history, key_points):
     # One linearisation (a backward pass) each; the secant steps then cost one
     # plain rollout apiece and must bring the cost further down.
-    history = make_history(30, speed=0.03)
-    roll = shipped.prepare(history)
-    kp = lambda s: key_points(s.double()).float()  # noqa: E731
-    with torch.no_grad():
-        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.1, -0.25, 0.3])).numpy()
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.1, -0.25, 0.3])
     plain = solve(roll, kp, 30, goal, GN.with_solver(max_iterations=1, max_evaluations=2),
                   batched=True, dtype=torch.float32)
     secant = solve(roll, kp, 30, goal, GN.with_solver(max_iterations=1, max_evaluations=4,
@@ -120,11 +122,7 @@ class CountingRollout:
 def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_points):
     # Cycle 1 linearises; cycle 2 (the goal moved 2 cm) starts from cycle 1's goal
     # rows: no backward pass, one rollout for the start point, and the cost falls.
-    history = make_history(30, speed=0.03)
-    kp = lambda s: key_points(s.double()).float()  # noqa: E731
-    roll = shipped.prepare(history)
-    with torch.no_grad():
-        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.05, -0.1, 0.15])).numpy()
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
     cfg = GN.with_solver(max_iterations=1, max_evaluations=2, secant_steps=0)
     first = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
     assert first.goal_rows is not None and first.goal_rows.shape == (3, 30 * 66)
@@ -154,11 +152,7 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
 def test_the_first_pass_also_gives_the_network_prediction(shipped, make_history, key_points):
     # A warm start (delta != 0) without the network's own prediction: the solver
     # computes it as one more row of its first batched pass.
-    history = make_history(30, speed=0.03)
-    roll = shipped.prepare(history)
-    kp = lambda s: key_points(s.double()).float()  # noqa: E731
-    with torch.no_grad():
-        goal = (kp(roll.predict(30))[-1, WRIST] + torch.tensor([0.0, -0.1, 0.2])).numpy()
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.0, -0.1, 0.2])
     task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
     warm = {'delta': torch.full((30, 66), 1e-3)}
     MotionProblem(GN.with_solver(max_iterations=1), task, dtype=torch.float32).solve(warm)
