@@ -95,7 +95,7 @@ solver:
   # backward pass) before one linearises again (the exact gradient keeps the
   # iteration on the true optimum); a carried step that does not lower the
   # cost also linearises. 0 = every cycle linearises.
-  carried_cycles: 30
+  carried_cycles: 10
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

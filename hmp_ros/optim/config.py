@@ -75,7 +75,7 @@ class SolverConfig:
     max_robot_step: Optional[float] = 0.2   # m (rad) a robot coordinate may move per step; None: no limit
     secant_steps: int = 2                   # goal-only problems: steps per linearisation on a
                                             # Broyden-updated goal Jacobian (one rollout each)
-    carried_cycles: int = 30                # goal-only problems, online: consecutive cycles that start
+    carried_cycles: int = 10                # goal-only problems, online: consecutive cycles that start
                                             # from the previous cycle's goal rows (no backward pass)
                                             # before one linearises again; 0 = off
 
