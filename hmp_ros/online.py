@@ -872,13 +872,10 @@ class OnlinePredictor:
             track.warm.reset()
             track.warm_stamp = None
             return None, result, init is not None, network()
-        if result.no_progress and init is not None and 'states' in result.aux:
-            # No step within the budget, but the start point is the previous cycle's
-            # solution, evaluated on this cycle's history and goal: keep it.
-            track.warm_stamp = newest
-            track.warm.update(result.variables, result.goal_rows, result.linearisations > 0)
-            return result.aux['states'].detach().cpu().to(torch.float64), result, True, network()
-        if result.no_progress:
+        # No step within the budget from a warm start: that start point, the previous
+        # cycle's solution evaluated on this cycle's history and goal, is kept.
+        kept = result.no_progress and init is not None and 'states' in result.aux
+        if result.no_progress and not kept:
             return None, result, init is not None, network()
         track.warm.update(result.variables, result.goal_rows, result.linearisations > 0)
         track.warm_stamp = newest

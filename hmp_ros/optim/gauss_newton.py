@@ -293,23 +293,8 @@ def _linearise(problem: 'MotionProblem', layout: _Layout, z, x) -> _Linearisatio
         else:
             n_goal = problem._human_goal.numel() if has_goal else 0
             extra = delta.unsqueeze(0).repeat(n_goal, 1, 1)
-        rows = [delta.unsqueeze(0), extra]
-        # The network's own prediction (delta = 0), if the task does not have it
-        # yet, as one more row of the same pass: a batch row costs far less than
-        # a rollout of its own (the weights, not the batch, bound a step).
-        reference_row = None
-        if human.reference_states is None and human.batched:
-            if bool(delta.any()):
-                reference_row = 1 + extra.shape[0]
-                rows.append(torch.zeros_like(delta).unsqueeze(0))
-            else:
-                reference_row = 0
-        d_batch = torch.cat(rows).requires_grad_(True)
-        states_b = human.batch_rollout(d_batch).to(dtype)
-        if reference_row is not None:
-            human.reference_states = states_b[reference_row].detach().clone()
-        if reference_row is not None and reference_row > 0:
-            states_b = states_b[:reference_row]
+        d_batch = torch.cat((delta.unsqueeze(0), extra)).requires_grad_(True)
+        states_b = _rollout_with_reference(human, d_batch).to(dtype)
         states0 = states_b[0]
         variables['delta'] = d_batch[0]
     x_leaf = None
@@ -675,21 +660,30 @@ def _model_at(problem: 'MotionProblem', layout: _Layout, prior: _Prior, rows: to
     return _Linearisation(float(ev.total), grad, rows, ev)
 
 
+def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
+    """``human.batch_rollout(batch)`` (B, T, 66; row 0 the current delta), filling in
+    ``human.reference_states`` (the network's own prediction, delta = 0) if the
+    task lacks it: row 0 when delta is zero, else one more zero row of the same
+    batched pass (a batch row costs far less than a rollout of its own: the
+    weights, not the batch, bound a step)."""
+    if human.reference_states is not None or not human.batched:
+        return human.batch_rollout(batch)
+    if bool(batch[0].detach().any()):
+        states = human.batch_rollout(torch.cat((batch, torch.zeros_like(batch[:1]))))
+        human.reference_states = states[-1].detach().clone()
+        return states[:-1]
+    states = human.batch_rollout(batch)
+    human.reference_states = states[0].detach().clone()
+    return states
+
+
 def _carried_linearisation(problem: 'MotionProblem', layout: _Layout, prior: _Prior, z,
                            v: torch.Tensor, rows: torch.Tensor) -> _Linearisation:
     """The model at ``v`` from carried goal rows: one plain rollout (batched with
     the network's own prediction when the task lacks it), no backward pass."""
-    human = problem.human
     delta = layout.delta(z.detach().to(problem.dtype))
     with torch.no_grad():
-        if human.reference_states is None and human.batched and bool(delta.any()):
-            states = human.batch_rollout(torch.stack((delta, torch.zeros_like(delta))))
-            human.reference_states = states[1].detach().clone()
-            states = states[0]
-        else:
-            states = human.batch_rollout(delta.unsqueeze(0))[0]
-            if human.reference_states is None and not bool(delta.any()):
-                human.reference_states = states.detach().clone()
+        states = _rollout_with_reference(problem.human, delta.unsqueeze(0))[0]
         ev = _detached(problem.evaluate({'delta': delta}, human_states=states.to(problem.dtype)))
     model = _model_at(problem, layout, prior, rows, ev, v)
     if model is None:
