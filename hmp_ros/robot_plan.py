@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -36,6 +36,7 @@ import torch
 from . import state as state_layout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
 from .optim.config import OptimizationConfig
+from .optim.gauss_newton import ROBOT_BLOCK_SHARE
 from .optim.problem import HumanTask, MotionProblem, RobotTask
 from .optim.solver import WarmStart
 from .robot.model import RobotModel
@@ -43,6 +44,9 @@ from .robot.model import RobotModel
 DEFAULT_PLAN_HORIZON = 60      # frames at the model rate (2 s at 30 Hz)
 DEFAULT_STATE_TIMEOUT = 0.5    # s: older robot states are not planned from
 PLANAR_JOINTS = ('base_x', 'base_y', 'base_yaw')
+# Person-first planning: the person's solve gets this share of the cycle's budget,
+# the robot's the share of what is left that a joint solve's robot block gets.
+PERSON_BUDGET_SHARE = 0.6
 
 
 class PlannerNotReady(RuntimeError):
@@ -118,6 +122,7 @@ class JointPlanner:
         self._goal: Optional[np.ndarray] = None
         self._warm = WarmStart()
         self._warm_stamp: Optional[int] = None
+        self._person_rows: Tuple[Optional[torch.Tensor], bool] = (None, True)
         self.plans = 0
         self.stops = 0
 
@@ -189,26 +194,41 @@ class JointPlanner:
         return True, ''
 
     # --------------------------------------------------------------- planning
-    def plan(self, now_ns: int, budget: Optional[float] = None) -> RobotPlan:
+    def plan(self, now_ns: int, budget: Optional[float] = None,
+             on_human: Optional[Callable[[Prediction], None]] = None) -> RobotPlan:
         """Optimise the robot plan (and the person's delta) for this cycle.
 
         ``budget``: seconds for the solve (default: the config's wall time).
-        Raises :class:`PlannerNotReady` when :meth:`ready` is False.
+        ``on_human``: called with the person's prediction as soon as it is final,
+        before the robot's solve when the person does not yield to the robot
+        (``human_robot.human_share`` 0, the default: their prediction then does
+        not depend on the plan), so that a caller can publish it without
+        waiting for the robot. Raises :class:`PlannerNotReady` when
+        :meth:`ready` is False.
         """
         ok, why = self.ready(now_ns)
         if not ok:
             raise PlannerNotReady(why)
+        cycle = self._begin(now_ns)
+        config = self.config if budget is None else self.config.with_solver(wall_time=budget)
+        init = self._warm_init(cycle)
+        if self.config.human_robot.human_share == 0:
+            human, result, solve_time = self._plan_person_first(cycle, config, init, on_human)
+        else:
+            human, result, solve_time = self._plan_jointly(cycle, config, init)
+            if on_human is not None:
+                on_human(human)
+        return self._finish(cycle, result, human, solve_time, init is not None)
+
+    def _begin(self, now_ns: int) -> '_Cycle':
+        """The cycle's inputs and the network's own prediction over the plan horizon."""
         grid, history_urdf = self.online.history(self.person)
-        newest = int(grid[-1])
-        state, goal = self._state, self._goal
         online, predictor, human = self.online, self.online.predictor, self.online.human
-        horizon = self.horizon
         history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
         dtype = predictor.dtype
-
         start = time.perf_counter()
         rollout = predictor.prepare(history)
-        network = rollout.predict(horizon).detach()
+        network = rollout.predict(self.horizon).detach()
         predict_time = time.perf_counter() - start
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
@@ -216,35 +236,145 @@ class JointPlanner:
 
         with torch.no_grad():
             start_points = key_points_fn(torch.as_tensor(history[-1:], dtype=dtype))[0]
-        human_goal = online.goal(self.person)
-        task = HumanTask(rollout, key_points_fn, horizon,
-                         goal=human_goal if online.optimise else None,
+            network_points = key_points_fn(network)
+        human_goal = online.goal(self.person) if online.optimise else None
+        task = HumanTask(rollout, key_points_fn, self.horizon, goal=human_goal,
                          goal_index=online.goal_key_index(self.person),
-                         start_points=start_points, batched=True, reference_states=network)
+                         start_points=start_points, batched=True, reference_states=network,
+                         reference_key_points=network_points)
         task.rollout_seconds = predict_time
-        robot_task = RobotTask(self.robot, state.q, goal=goal, frame=self.frame,
+        robot_task = RobotTask(self.robot, self._state.q, goal=self._goal, frame=self.frame,
                                step_time=1.0 / online.rate)
-        config = self.config if budget is None else self.config.with_solver(wall_time=budget)
-        problem = MotionProblem(config, task, robot_task, scene=online.scene, dtype=dtype)
-        init, warm_started = None, False
-        if self._warm.available and self._warm_stamp is not None:
-            self._warm.shift = max(0, int(round((newest - self._warm_stamp) / online.frame_ns)))
-            init = self._warm.initial(horizon, torch.as_tensor(state.q, dtype=dtype))
-            if init is not None and init['x'].shape[0] == horizon:
-                # Plan from where the robot is: move the shifted plan by the tracking error.
-                offset = torch.as_tensor(state.q, dtype=dtype) - init['x'][0]
-                fade = torch.linspace(1.0, 0.0, horizon, dtype=dtype)[:, None]
-                init['x'] = init['x'] + fade * offset
-                warm_started = True
-            else:
-                init = None
-        start = time.perf_counter()
-        result = problem.solve(init)
-        solve_time = time.perf_counter() - start
+        return _Cycle(int(now_ns), int(grid[-1]), self._state, self._goal, task, robot_task,
+                      network, network_points, predict_time)
 
-        stamps = newest + np.round(np.arange(horizon + 1) * online.frame_ns).astype(np.int64)
-        # A fall-back (non-finite values) or no step within the budget: the plan is
-        # unchecked, so the robot stops where it is.
+    def _warm_init(self, cycle: '_Cycle') -> Optional[Dict[str, torch.Tensor]]:
+        """The previous plan shifted by the frames the history advanced, moved to
+        start where the robot is; None without one."""
+        if not (self._warm.available and self._warm_stamp is not None):
+            return None
+        dtype, horizon = self.online.predictor.dtype, self.horizon
+        self._warm.shift = max(0, int(round((cycle.newest - self._warm_stamp)
+                                            / self.online.frame_ns)))
+        q = torch.as_tensor(cycle.state.q, dtype=dtype)
+        init = self._warm.initial(horizon, q)
+        if init is None or init['x'].shape[0] != horizon:
+            return None
+        # Plan from where the robot is: move the shifted plan by the tracking error.
+        fade = torch.linspace(1.0, 0.0, horizon, dtype=dtype)[:, None]
+        init['x'] = init['x'] + fade * (q - init['x'][0])
+        return init
+
+    def _problem(self, cycle: '_Cycle', config: OptimizationConfig,
+                 robot: bool = True) -> MotionProblem:
+        return MotionProblem(config, cycle.task, cycle.robot_task if robot else None,
+                             scene=self.online.scene, dtype=self.online.predictor.dtype)
+
+    def _plan_person_first(self, cycle: '_Cycle', config: OptimizationConfig,
+                           init: Optional[Dict[str, torch.Tensor]],
+                           on_human: Optional[Callable[[Prediction], None]]):
+        """The person's own solve (c_H: their goal and obstacles; the network's
+        prediction when there is neither), then the robot's (c_R + c_j) against
+        it. With a share of 0 this is where the block rounds of a joint solve
+        converge to, reached in one round; and the person's prediction can be
+        handed out before the robot's solve."""
+        start = time.perf_counter()
+        states, points = cycle.network, cycle.network_points
+        human_result = None
+        task = cycle.task
+        if task.goal is not None or self.online.scene is not None:
+            share = None if config.solver.wall_time is None else \
+                PERSON_BUDGET_SHARE * config.solver.wall_time
+            human_problem = self._problem(cycle, config.with_solver(wall_time=share), robot=False)
+            rows = None if init is None else self._warm.initial_goal_rows(
+                self.horizon, max_age=config.solver.carried_cycles)
+            human_result = human_problem.solve(
+                None if init is None else {'delta': init['delta']}, goal_rows=rows)
+            kept = human_result.no_progress and init is not None and 'states' in human_result.aux
+            if not human_result.failed or kept:
+                states = human_result.aux['states'].detach()
+                points = human_result.aux.get('key_points')
+        human_time = time.perf_counter() - start
+        human = self._person_prediction(cycle, states, points, human_result, human_time,
+                                        init is not None)
+        if on_human is not None:
+            on_human(human)
+        delta = torch.zeros_like(cycle.network) if states is cycle.network else \
+            human_result.variables['delta']
+        remaining = None if config.solver.wall_time is None else ROBOT_BLOCK_SHARE * max(
+            config.solver.wall_time - (time.perf_counter() - start), 0.0)
+        robot_problem = self._problem(cycle, config.with_solver(wall_time=remaining)).block(
+            human_states=states, human_key_points=points)
+        result = robot_problem.solve(None if init is None else {'x': init['x']})
+        result.variables = {'delta': delta.detach(), 'x': result.variables['x']}
+        if human_result is not None and not human_result.failed and not result.failed:
+            self._person_rows = (human_result.goal_rows, human_result.linearisations > 0)
+        else:
+            self._person_rows = (None, True)
+        return human, result, time.perf_counter() - start
+
+    def _plan_jointly(self, cycle: '_Cycle', config: OptimizationConfig,
+                      init: Optional[Dict[str, torch.Tensor]]):
+        """Person and robot in one solve (block rounds), for a person who yields
+        a share of c_j to the robot."""
+        start = time.perf_counter()
+        result = self._problem(cycle, config).solve(init)
+        solve_time = time.perf_counter() - start
+        self._person_rows = (None, True)
+        if result.failed:
+            states, points = cycle.network, cycle.network_points
+        else:
+            states = result.aux['states'].detach()
+            points = result.aux.get('key_points')
+        human = self._person_prediction(cycle, states, points, result, solve_time,
+                                        init is not None, stopped=result.failed)
+        return human, result, solve_time
+
+    def _person_prediction(self, cycle: '_Cycle', states: torch.Tensor,
+                           points: Optional[torch.Tensor], result, solve_time: float,
+                           warm_started: bool, stopped: bool = False) -> Prediction:
+        """The person's prediction over the plan horizon, as the predictor publishes it."""
+        online = self.online
+        states = states.detach().to(torch.float64)
+        if points is None:
+            with torch.no_grad():
+                points = online.human.torch_key_points(states, 'expmap')
+        points = points.detach().to(torch.float64).numpy()
+        optimised = result is not None and not result.failed and not stopped
+        if result is None:      # nothing to bend the person's prediction towards
+            reason = 'optimisation off' if not online.optimise else 'no goal and no obstacles'
+        elif stopped:
+            reason = (f'solver fell back: {result.reason}' if result.fell_back
+                      else f'no progress within the budget: {result.reason}')
+        elif result.failed:
+            reason = (f'person solve fell back: {result.reason}' if result.fell_back
+                      else f'person solve: no progress within the budget: {result.reason}')
+        else:
+            reason = 'joint plan'
+        goal = cycle.task.goal
+        goal_error = None
+        if goal is not None:
+            goal = np.asarray(goal, dtype=np.float64).reshape(-1)
+            goal_error = float(np.linalg.norm(points[-1, cycle.task.goal_index, :goal.size] - goal))
+        stamps = cycle.newest + np.round(np.arange(1, self.horizon + 1)
+                                         * online.frame_ns).astype(np.int64)
+        return Prediction(
+            self.person, stamps, state_layout.expmap_to_urdf(states.numpy()), points,
+            optimised=optimised, fell_back=(result is not None and result.failed) or stopped,
+            solve_time=solve_time, predict_time=cycle.predict_time,
+            last_stamp_ns=cycle.newest, rate=online.rate,
+            age=(cycle.now_ns - cycle.newest) / NS_PER_S, warm_started=warm_started,
+            solver=None if result is None else result.summary(), reason=reason,
+            network_states_urdf=state_layout.expmap_to_urdf(
+                cycle.network.double().numpy()), goal_error=goal_error)
+
+    def _finish(self, cycle: '_Cycle', result, human: Prediction, solve_time: float,
+                warm_started: bool) -> RobotPlan:
+        """The robot plan of a solve: its trajectory, or a stopping plan when the
+        solve failed (the plan is then unchecked, so the robot stops where it is)."""
+        horizon, state, goal = self.horizon, cycle.state, cycle.goal
+        stamps = cycle.newest + np.round(np.arange(horizon + 1)
+                                         * self.online.frame_ns).astype(np.int64)
         stopped = bool(result.failed)
         if stopped:
             if result.fell_back:
@@ -252,34 +382,36 @@ class JointPlanner:
                 self._warm_stamp = None
             self.stops += 1
             q = np.repeat(state.q[None], horizon + 1, axis=0)
-            human_states = network.to(torch.float64)
         else:
-            self._warm.update(result.variables)
-            self._warm_stamp = newest
+            rows, linearised = self._person_rows
+            self._warm.update(result.variables, rows, linearised)
+            self._warm_stamp = cycle.newest
             x = result.variables['x'].detach().double().numpy()
             q = np.concatenate((state.q[None], x), axis=0)
-            human_states = result.aux['states'].detach().to(torch.float64)
         self.plans += 1
-        with torch.no_grad():
-            points = human.torch_key_points(human_states, 'expmap').numpy()
+        points = human.key_points
         positions = self.robot.positions(q)[:, self.robot.frames.index(self.frame)]
         yaws = q[:, 2] if self.planar else np.zeros(len(q))
         diff = points[:, :, :2] - positions[1:, None, :2]
         min_distance = float(np.linalg.norm(diff, axis=-1).min()) - self.radius
         goal_error = float(np.linalg.norm(positions[-1, :goal.size] - goal))
-        network_urdf = state_layout.expmap_to_urdf(network.double().numpy())
-        prediction = Prediction(
-            self.person, stamps[1:], state_layout.expmap_to_urdf(human_states.numpy()), points,
-            optimised=not stopped, fell_back=stopped, solve_time=solve_time,
-            predict_time=predict_time, last_stamp_ns=newest, rate=online.rate,
-            age=(int(now_ns) - newest) / NS_PER_S, warm_started=warm_started,
-            solver=result.summary(), reason='joint plan' if not stopped else
-            (f'solver fell back: {result.reason}' if result.fell_back
-             else f'no progress within the budget: {result.reason}'),
-            network_states_urdf=network_urdf)
-        return RobotPlan(stamps, q, positions, yaws, prediction, min_distance,
+        return RobotPlan(stamps, q, positions, yaws, human, min_distance,
                          min_distance >= self.config.safety_distance, stopped, goal_error,
-                         solve_time, predict_time, warm_started, result.summary(),
+                         solve_time, cycle.predict_time, warm_started, result.summary(),
                          (result.reason if result.fell_back
                           else f'no progress within the budget: {result.reason}') if stopped else '')
 
+
+@dataclass
+class _Cycle:
+    """What one plan() call works from."""
+
+    now_ns: int
+    newest: int                      # the newest history stamp
+    state: RobotState
+    goal: np.ndarray
+    task: HumanTask
+    robot_task: RobotTask
+    network: torch.Tensor            # (T, 66) the network's own prediction
+    network_points: torch.Tensor     # (T, 9, 3) its key points
+    predict_time: float

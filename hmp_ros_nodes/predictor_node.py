@@ -572,13 +572,15 @@ class PredictorNode(Node):
             self.predictions += 1
             self._publish_prediction(earlier, full=False)
 
-    def _answered(self, prediction: Prediction, now: int, message: str) -> None:
-        """Publish the cycle's prediction of the newest frame and its diagnostics."""
+    def _answered(self, prediction: Prediction, now: int, message: Optional[str]) -> None:
+        """Publish the cycle's prediction of the newest frame and, with a
+        ``message``, its diagnostics."""
         self._last_predicted = prediction.last_stamp_ns
         self.last_prediction = prediction
         self.predictions += 1
         self._publish_prediction(prediction)
-        self._publish_diagnostics(now, prediction, message)
+        if message is not None:
+            self._publish_diagnostics(now, prediction, message)
 
     def _predict_cycle(self, now: int) -> None:
         if not self._online.ready():
@@ -641,9 +643,19 @@ class PredictorNode(Node):
         if not ready:
             self._plan_status = why
             return False
+        answered = []
+
+        def publish_person(human: Prediction) -> None:
+            # The person's prediction goes out when it is final, which by default
+            # (the robot yields) is before the robot's solve.
+            if human.horizon > self._online.horizon:   # published like every prediction
+                human = _first_frames(human, self._online.horizon)
+            self._answered(human, now, None)
+            answered.append(human)
+
         try:
             self._answer_late_frames(now)
-            plan = planner.plan(now, self._plan_budget(started))
+            plan = planner.plan(now, self._plan_budget(started), on_human=publish_person)
         except PlannerNotReady as err:
             self._plan_status = str(err)
             return False
@@ -660,10 +672,7 @@ class PredictorNode(Node):
         self._plan_status = ('stopping: ' + plan.reason) if plan.stopped else \
             ('planned' if plan.clear else 'planned, not clear of the safety distance')
         self.publish_plan(plan)
-        human = plan.human
-        if human.horizon > self._online.horizon:   # published like every prediction
-            human = _first_frames(human, self._online.horizon)
-        self._answered(human, now, self._plan_status)
+        self._publish_diagnostics(now, answered[-1] if answered else None, self._plan_status)
         return True
 
     def publish_plan(self, plan: RobotPlan) -> None:

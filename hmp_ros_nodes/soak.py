@@ -16,7 +16,10 @@ started here) compete for the cores. Recorded:
   being played in which no prediction was published;
 * latency: from a frame's stamp (the probe's wall clock when it sent it) to
   the arrival of the first prediction of that frame, p50 / p95 / p99 / max, overall
-  and in the first and the last minute.
+  and in the first and the last minute, from the end of the warm-up on (the
+  whole run's too);
+* plan latency: from the stamp of the newest frame a plan was made from to the
+  plan's arrival.
 """
 
 from __future__ import annotations
@@ -168,6 +171,15 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
                 seen.add(stamp)
                 # Stamp to arrival on one wall clock (probe and node share the machine).
                 latency.append(((r.wall_ns - stamp) / 1e6, (sent_at[stamp] - start_ns) / 1e9))
+    # Plan latency: from the stamp of the newest frame a plan was made from (its
+    # first pose's) to the plan's arrival, once per stamp as for predictions.
+    plan_latency, plan_seen = [], set()
+    for r in probe.received('plan'):
+        stamp = trajectory_stamp_ns(r.msg)
+        if stamp in sent_at and stamp not in plan_seen:
+            plan_seen.add(stamp)
+            if (sent_at[stamp] - start_ns) / 1e9 >= WARM_UP_S:
+                plan_latency.append((r.wall_ns - stamp) / 1e6)
     # Missed cycles: ticks of the node's cycle, one person playing (after the
     # first second of each, which only fills the history), without a prediction.
     period_ns = int(1e9 / rate_hz)
@@ -182,9 +194,11 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
                 missed += 1         # nothing published within two cycles of this tick
     cycle_ms, solve_ms = _cycle_times(probe)
     after = [kib for t, kib in memory if t >= WARM_UP_S and kib is not None]
-    lat = [v for v, _ in latency]
-    first = [v for v, t in latency if t < 60.0]
-    last = [v for v, t in latency if t >= duration_s - 60.0]
+    # Latency from the end of the warm-up on, as memory and missed cycles: the
+    # node's first seconds (lazy imports, the first person's first plans) are start-up.
+    lat = [v for v, t in latency if t >= WARM_UP_S]
+    first = [v for v, t in latency if WARM_UP_S <= t < WARM_UP_S + 60.0]
+    last = [v for v, t in latency if t >= max(duration_s - 60.0, WARM_UP_S)]
     return {
         'duration_s': duration_s, 'load_processes': load, 'rate_hz': rate_hz,
         'node_alive': alive, 'frames_sent': len(sent), 'predictions': len(trajectories),
@@ -197,8 +211,11 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
                        'max': max(after) if after else None,
                        'growth_fraction': (after[-1] - after[0]) / after[0] if after else None,
                        'samples': memory},
-        'latency_ms': _latency_stats(lat), 'latency_first_minute_ms': _latency_stats(first),
+        'latency_ms': _latency_stats(lat),
+        'latency_with_warm_up_ms': _latency_stats([v for v, _ in latency]),
+        'latency_first_minute_ms': _latency_stats(first),
         'latency_last_minute_ms': _latency_stats(last),
+        'plan_latency_ms': _latency_stats(plan_latency),
         # (seconds into the run the frame was sent, latency ms) of every answered frame
         'latency_samples': [(round(t, 3), round(v, 1)) for v, t in latency],
         # The node's own account: wall time of its compute ticks and of the joint solves.
@@ -240,6 +257,15 @@ def report(figures: Dict[str, object]) -> str:
                                           f"{lat['p99']:.0f} / {lat['max']:.0f} ms"),
         ('latency p99, first / last minute', f"{first['p99']:.0f} / {last['p99']:.0f} ms"),
     ]
+    whole = figures.get('latency_with_warm_up_ms')
+    if whole and whole['n']:
+        rows.append(('latency p95 / p99 with the warm-up', f"{whole['p95']:.0f} / "
+                                                          f"{whole['p99']:.0f} ms"))
+    plan = figures.get('plan_latency_ms')
+    if plan and plan['n']:
+        rows.append(('plan latency (newest frame stamp to plan) p50 / p95 / p99 / max',
+                     f"{plan['p50']:.0f} / {plan['p95']:.0f} / {plan['p99']:.0f} / "
+                     f"{plan['max']:.0f} ms"))
     cycle, solve = figures.get('cycle_time_ms'), figures.get('plan_solve_time_ms')
     if cycle and cycle['n']:
         rows.append(('node tick p50 / p95 (joint solve p50 / p95)',

@@ -61,6 +61,10 @@ MAX_RETRIES = 10
 MU_GROWTH = 8.0
 MAX_DELTA_STEP = 0.05   # per iteration, m or rad per frame
 HUMAN_BLOCK_PASSES = 3.5
+# Share of a joint solve's remaining budget its robot block gets: the robot's steps
+# need no network pass and converge within it (joint cost_ratio 1.00 in `hmp bench`);
+# the rest stays for the person's block.
+ROBOT_BLOCK_SHARE = 0.3
 
 
 def knot_basis(horizon: int, knots: int, dtype=torch.float64) -> Optional[torch.Tensor]:
@@ -734,7 +738,7 @@ def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
                 cost_initial = float(problem.evaluate({'delta': delta, 'x': x},
                                                       human_states=states).total)
         robot_problem = problem.block(human_states=states)
-        sub = dataclasses.replace(config, wall_time=None if remaining is None else remaining * 0.3)
+        sub = dataclasses.replace(config, wall_time=None if remaining is None else remaining * ROBOT_BLOCK_SHARE)
         robot = solve_gauss_newton(robot_problem, {'x': x}, {'x': fallback['x']}, sub)
         iterations += robot.iterations
         if robot.fell_back:

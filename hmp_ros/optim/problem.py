@@ -49,13 +49,15 @@ class HumanTask:
     :class:`~hmp_ros.model.predictor.PreparedRollout`); the Gauss-Newton
     solver then gets its Jacobian rows from one batched pass.
     ``reference_states`` (T, 66), if known, are ``rollout(0)`` (the network's
-    own prediction): it saves the problem that rollout.
+    own prediction): it saves the problem that rollout, and
+    ``reference_key_points`` (T, 9, 3), if known, their key points.
     """
 
     def __init__(self, rollout: Rollout, key_points_fn: KeyPointsFn, horizon: int,
                  goal=None, goal_index: int = KEY_POINT_INDEX['rWrist'], start_points=None,
                  obstacle_points: Optional[Sequence[int]] = None, batched: bool = False,
-                 reference_states: Optional[torch.Tensor] = None):
+                 reference_states: Optional[torch.Tensor] = None,
+                 reference_key_points: Optional[torch.Tensor] = None):
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f'horizon must be a positive integer, got {horizon!r}')
         if not 0 <= int(goal_index) < len(KEY_POINTS):
@@ -71,6 +73,8 @@ class HumanTask:
         self.batched = bool(batched)
         self.reference_states = None if reference_states is None else \
             torch.as_tensor(reference_states).detach()
+        self.reference_key_points = None if reference_key_points is None \
+            or reference_states is None else torch.as_tensor(reference_key_points).detach()
         # Seconds one rollout takes, if the caller measured it: budgeted solves
         # skip a block they cannot finish.
         self.rollout_seconds: Optional[float] = None
@@ -202,10 +206,12 @@ class MotionProblem:
             if self._fixed_human is None:
                 with torch.no_grad():
                     # clone(): the rollout may return inference-mode tensors
-                    states = self.human.rollout(self.zero_delta()).clone() \
-                        if self.human.reference_states is None else \
-                        self.human.reference_states.to(self.dtype).clone()
-                    points = self.human.key_points_fn(states).clone()
+                    known = self.human.reference_states
+                    states = self.human.rollout(self.zero_delta()).clone() if known is None \
+                        else known.to(self.dtype).clone()
+                    points = self.human.reference_key_points
+                    points = self.human.key_points_fn(states).clone() if points is None \
+                        or known is None else points.to(self.dtype).clone()
                 self._fixed_human = {'states': states, 'key_points': points}
             return self._fixed_human
         states = self.human.rollout(delta)
@@ -245,9 +251,11 @@ class MotionProblem:
 
     def block(self, human_states: Optional[torch.Tensor] = None,
               robot_x: Optional[torch.Tensor] = None,
-              human_robot_share: float = 1.0) -> 'MotionProblem':
-        """This problem with the human held at ``human_states`` (T, 66) and/or the
-        robot at ``robot_x`` (T, nq): the blocks of a block-coordinate solve.
+              human_robot_share: float = 1.0,
+              human_key_points: Optional[torch.Tensor] = None) -> 'MotionProblem':
+        """This problem with the human held at ``human_states`` (T, 66) (their key
+        points ``human_key_points``, if known) and/or the robot at ``robot_x``
+        (T, nq): the blocks of a block-coordinate solve.
         The costs are this problem's (c_j keeps its reference body), c_j
         weighted by ``human_robot_share`` (the person's share of it)."""
         import copy
@@ -256,8 +264,11 @@ class MotionProblem:
         out = copy.copy(self)
         if human_states is not None:
             states = human_states.detach().to(self.dtype)
-            with torch.no_grad():
-                points = self.human.key_points_fn(states).to(self.dtype)
+            if human_key_points is not None:
+                points = human_key_points.detach().to(self.dtype)
+            else:
+                with torch.no_grad():
+                    points = self.human.key_points_fn(states).to(self.dtype)
             out.optimize_human = False
             out._fixed_human = {'states': states, 'key_points': points}
         if robot_x is not None:

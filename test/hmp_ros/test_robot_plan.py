@@ -143,3 +143,45 @@ def test_no_progress_within_the_budget_gives_the_network_and_a_stopping_plan(rec
     good.set_goal([3.0, 1.0])
     good.set_state(feed(good, recording, 40), q0)
     assert not good.plan(now).stopped
+
+
+def _reaching_planner(recording, config=None):
+    """A planner whose person has a hand goal (optimise on) and whose robot crosses."""
+    planner = planner_for(recording, config, horizon=30)
+    now = feed(planner, recording, 40)
+    online = planner.online
+    online.optimise = True
+    online.set_goal(online.human.key_points(recording.states[69:70])[0, 2])   # right wrist, 1 s on
+    planner.set_goal([3.0, 1.0])
+    planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
+    return planner, now
+
+
+def test_the_person_is_handed_out_before_the_robot_is_solved(recording):
+    planner, now = _reaching_planner(recording)
+    handed = []
+    plan = planner.plan(now, on_human=lambda human: handed.append((planner.plans, human)))
+    assert len(handed) == 1
+    plans_then, human = handed[0]
+    assert plans_then == 0 and planner.plans == 1       # before the robot's plan existed
+    assert human is plan.human and human.optimised and not plan.stopped
+    # the person's own solve bent the prediction to the goal
+    network_points = planner.online.human.key_points(human.network_states_urdf)
+    goal = planner.online.goal()
+    assert human.goal_error < 0.5 * np.linalg.norm(network_points[-1, 2] - goal)
+
+
+def test_person_first_reaches_what_the_joint_block_solve_converges_to(recording):
+    """With the default share (0: the robot yields) the person's solve does not
+    depend on the robot, so solving the person first and then the robot lands
+    where the block rounds converge (here: a share of 1e-9, the joint path)."""
+    first, now = _reaching_planner(recording)
+    config = OptimizationConfig.default()
+    config = config.replace(human_robot=config.human_robot.__class__(
+        **{**config.human_robot.__dict__, 'human_share': 1e-9}))
+    joint, _ = _reaching_planner(recording, config)
+    a, b = first.plan(now), joint.plan(now)
+    assert not a.stopped and not b.stopped
+    np.testing.assert_allclose(a.q, b.q, atol=0.02)
+    np.testing.assert_allclose(a.human.key_points, b.human.key_points, atol=0.01)
+    assert abs(a.human.goal_error - b.human.goal_error) < 0.005
