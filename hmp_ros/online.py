@@ -693,7 +693,10 @@ class OnlinePredictor:
         return None if init is None or 'delta' not in init else \
             init['delta'].detach().cpu().double().numpy()
 
-    def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
+    def histories_at(self, wanted: Sequence[Tuple[str, int]]
+                     ) -> Tuple[List[Tuple[str, int]], Optional[np.ndarray]]:
+        """The (person, end stamp) pairs whose history is still buffered, and their
+        exp-map histories (B, H, 66) (None if none is)."""
         ends, histories = [], []
         for person, end in wanted:
             try:
@@ -702,9 +705,16 @@ class OnlinePredictor:
                 ends.append((person, int(end)))
             except NotReadyError:   # trimmed from the buffer meanwhile
                 continue
+        return ends, (np.stack(histories) if histories else None)
+
+    def owes_delta(self, person: str, end: int) -> bool:
+        """Whether a late answer for ``end`` carries the newest solve's delta."""
+        return self._late_delta(person, int(end), self.horizon) is not None
+
+    def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
+        ends, histories = self.histories_at(wanted)
         if not ends:
             return []
-        histories = np.stack(histories)
         horizon = self.horizon
         deltas = [self._late_delta(person, end, horizon) for person, end in ends]
         start = time.perf_counter()
@@ -722,6 +732,15 @@ class OnlinePredictor:
         else:
             future = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
+        return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
+
+    def batch_predictions(self, ends: Sequence[Tuple[str, int]], future: torch.Tensor,
+                          network: Optional[torch.Tensor], deltas: Sequence[Optional[np.ndarray]],
+                          predict_time: float, now_ns: Optional[int]) -> List[Prediction]:
+        """Predictions of a batched pass: ``future`` (B, T, 66) exp-map for the
+        (person, end stamp) pairs, ``network`` the same without δ (None: no δ)."""
+        future = future.detach().cpu().to(torch.float64)
+        horizon = future.shape[1]
         with torch.no_grad():
             points = self.human.torch_key_points(future, 'expmap').numpy()
         urdf = state_layout.expmap_to_urdf(future.numpy())

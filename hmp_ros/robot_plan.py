@@ -28,12 +28,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
 
 from . import state as state_layout
+from .model.predictor import PreparedRollout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
 from .optim.config import OptimizationConfig
 from .optim.gauss_newton import ROBOT_BLOCK_SHARE
@@ -195,41 +196,57 @@ class JointPlanner:
 
     # --------------------------------------------------------------- planning
     def plan(self, now_ns: int, budget: Optional[float] = None,
-             on_human: Optional[Callable[[Prediction], None]] = None) -> RobotPlan:
+             on_human: Optional[Callable[[Prediction, List[Prediction]], None]] = None,
+             late_stamps: Sequence[int] = ()) -> RobotPlan:
         """Optimise the robot plan (and the person's delta) for this cycle.
 
         ``budget``: seconds for the solve (default: the config's wall time).
-        ``on_human``: called with the person's prediction as soon as it is final,
-        before the robot's solve when the person does not yield to the robot
-        (``human_robot.human_share`` 0, the default: their prediction then does
-        not depend on the plan), so that a caller can publish it without
-        waiting for the robot. Raises :class:`PlannerNotReady` when
-        :meth:`ready` is False.
+        ``on_human(prediction, late)``: called with the person's prediction as
+        soon as it is final, before the robot's solve when the person does not
+        yield to the robot (``human_robot.human_share`` 0, the default: their
+        prediction then does not depend on the plan), so that a caller can
+        publish it without waiting for the robot. ``late`` holds the network's
+        predictions (the online horizon) for ``late_stamps``, earlier frames of
+        the person still owed an answer (:meth:`OnlinePredictor.late_stamps`),
+        computed in the same network pass as the plan's own, oldest first.
+        Raises :class:`PlannerNotReady` when :meth:`ready` is False.
         """
         ok, why = self.ready(now_ns)
         if not ok:
             raise PlannerNotReady(why)
-        cycle = self._begin(now_ns)
+        cycle = self._begin(now_ns, late_stamps)
         config = self.config if budget is None else self.config.with_solver(wall_time=budget)
         init = self._warm_init(cycle)
+        handed = None if on_human is None else (lambda human: on_human(human, cycle.late))
         if self.config.human_robot.human_share == 0:
-            human, result, solve_time = self._plan_person_first(cycle, config, init, on_human)
+            human, result, solve_time = self._plan_person_first(cycle, config, init, handed)
         else:
             human, result, solve_time = self._plan_jointly(cycle, config, init)
-            if on_human is not None:
-                on_human(human)
+            if handed is not None:
+                handed(human)
         return self._finish(cycle, result, human, solve_time, init is not None)
 
-    def _begin(self, now_ns: int) -> '_Cycle':
-        """The cycle's inputs and the network's own prediction over the plan horizon."""
+    def _begin(self, now_ns: int, late_stamps: Sequence[int] = ()) -> '_Cycle':
+        """The cycle's inputs, the network's own prediction over the plan horizon
+        and, in the same pass, its predictions of the late frames."""
         grid, history_urdf = self.online.history(self.person)
         online, predictor, human = self.online, self.online.predictor, self.online.human
         history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
         dtype = predictor.dtype
         start = time.perf_counter()
-        rollout = predictor.prepare(history)
-        network = rollout.predict(self.horizon).detach()
+        ends, late_histories = online.histories_at([(self.person, int(s)) for s in late_stamps])
+        late: List[Prediction] = []
+        if any(online.owes_delta(p, e) for p, e in ends):
+            # They carry the newest solve's delta: a pass of their own (with and without it).
+            late, ends, late_histories = online.predict_many([e for _, e in ends], self.person,
+                                                             now_ns), [], None
+        rollout = PreparedRollout(predictor, history, companions=late_histories)
+        network, late_states = rollout.predict_with_companions(max(self.horizon, online.horizon))
+        network = network[:self.horizon].detach()
         predict_time = time.perf_counter() - start
+        if ends:
+            late = online.batch_predictions(ends, late_states[:, :online.horizon], None,
+                                            [None] * len(ends), predict_time, now_ns)
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
             return human.torch_key_points(states, 'expmap')
@@ -246,7 +263,7 @@ class JointPlanner:
         robot_task = RobotTask(self.robot, self._state.q, goal=self._goal, frame=self.frame,
                                step_time=1.0 / online.rate)
         return _Cycle(int(now_ns), int(grid[-1]), self._state, self._goal, task, robot_task,
-                      network, network_points, predict_time)
+                      network, network_points, predict_time, late)
 
     def _warm_init(self, cycle: '_Cycle') -> Optional[Dict[str, torch.Tensor]]:
         """The previous plan shifted by the frames the history advanced, moved to
@@ -415,3 +432,4 @@ class _Cycle:
     network: torch.Tensor            # (T, 66) the network's own prediction
     network_points: torch.Tensor     # (T, 9, 3) its key points
     predict_time: float
+    late: List[Prediction] = field(default_factory=list)   # of the late frames, oldest first

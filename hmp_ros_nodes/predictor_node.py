@@ -629,7 +629,7 @@ class PredictorNode(Node):
 
     def _plan_budget(self, started: float) -> float:
         """Seconds left for the joint solve: the cycle's share less what this tick
-        has already spent (draining, late frames). A loaded CPU stretches that
+        has already spent (draining the inputs). A loaded CPU stretches that
         work, and a fixed budget on top of it would push the tick past its period
         and every later frame's answer with it. Never below PLAN_MIN_SHARE of
         the share: the solve needs its first linearisation to plan at all."""
@@ -645,17 +645,22 @@ class PredictorNode(Node):
             return False
         answered = []
 
-        def publish_person(human: Prediction) -> None:
+        def publish_person(human: Prediction, late: List[Prediction]) -> None:
             # The person's prediction goes out when it is final, which by default
-            # (the robot yields) is before the robot's solve.
+            # (the robot yields) is before the robot's solve; the frames of missed
+            # cycles (from the plan's own network pass) just before it.
+            for earlier in late:
+                self.predictions += 1
+                self._publish_prediction(earlier, full=False)
             if human.horizon > self._online.horizon:   # published like every prediction
                 human = _first_frames(human, self._online.horizon)
             self._answered(human, now, None)
             answered.append(human)
 
         try:
-            self._answer_late_frames(now)
-            plan = planner.plan(now, self._plan_budget(started), on_human=publish_person)
+            late = self._online.late_stamps(self._last_predicted, self._predict_period_ns)
+            plan = planner.plan(now, self._plan_budget(started), on_human=publish_person,
+                                late_stamps=late)
         except PlannerNotReady as err:
             self._plan_status = str(err)
             return False

@@ -27,7 +27,7 @@ A solver that rolls out many δ for one history encodes it once::
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional, Union
+from typing import Optional, Tuple, Union
 
 import numpy as np
 import torch
@@ -160,19 +160,27 @@ class PreparedRollout:
     the plain prediction (δ = 0).
     """
 
-    def __init__(self, predictor: MotionPredictor, history: ArrayLike):
+    def __init__(self, predictor: MotionPredictor, history: ArrayLike,
+                 companions: Optional[ArrayLike] = None):
         tensor, k, single = predictor._prepare(history)
         if tensor.shape[0] != 1:
             raise ValueError(f'prepare() takes one person\'s history, got a batch of {tensor.shape[0]}')
         self.predictor = predictor
         self.dtype = predictor.dtype
+        if companions is not None:
+            # Other histories (e.g. earlier frames still owed a prediction) ride in
+            # the same encoder pass, and later in the same decoder pass
+            # (predict_with_companions): a step is bound by streaming the weights.
+            others, k_others, _ = predictor._prepare(companions)
+            tensor, k = torch.cat((tensor, others)), torch.cat((k, k_others))
         with torch.inference_mode():
             velocities, hidden = predictor.network.encode(tensor)
         # clone(): plain tensors (not inference-mode ones) so autograd may use them.
-        self.last_state = tensor[:, -1].clone()
-        self.first_velocity = velocities[:, -1].clone()
-        self.hidden = hidden.clone()
-        self.branch = k
+        self._all = (tensor[:, -1].clone(), velocities[:, -1].clone(), hidden.clone(), k)
+        self.last_state = self._all[0][:1]
+        self.first_velocity = self._all[1][:1]
+        self.hidden = self._all[2][:, :1].contiguous()
+        self.branch = k[:1]
 
     def __call__(self, delta: torch.Tensor) -> torch.Tensor:
         delta = torch.as_tensor(delta)
@@ -193,3 +201,17 @@ class PreparedRollout:
             out = self.predictor.decoder.decode(self.last_state, self.first_velocity, self.hidden,
                                                 int(horizon))
         return apply_branch(out, self.branch)[0].clone()
+
+    @property
+    def companions(self) -> int:
+        """Histories encoded beside this person's (``companions`` of the constructor)."""
+        return int(self._all[0].shape[0] - 1)
+
+    def predict_with_companions(self, horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
+        """((horizon, 66), (C, horizon, 66)): the network's own prediction of this
+        person and of each companion history, in one decoder pass."""
+        last_state, first_velocity, hidden, branch = self._all
+        with torch.inference_mode():
+            out = self.predictor.decoder.decode(last_state, first_velocity, hidden, int(horizon))
+        out = apply_branch(out, branch).clone()
+        return out[0], out[1:]

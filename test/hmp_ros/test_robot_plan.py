@@ -160,9 +160,11 @@ def _reaching_planner(recording, config=None):
 def test_the_person_is_handed_out_before_the_robot_is_solved(recording):
     planner, now = _reaching_planner(recording)
     handed = []
-    plan = planner.plan(now, on_human=lambda human: handed.append((planner.plans, human)))
+    plan = planner.plan(now, on_human=lambda human, late: handed.append((planner.plans, human,
+                                                                          late)))
     assert len(handed) == 1
-    plans_then, human = handed[0]
+    plans_then, human, late = handed[0]
+    assert late == []
     assert plans_then == 0 and planner.plans == 1       # before the robot's plan existed
     assert human is plan.human and human.optimised and not plan.stopped
     # the person's own solve bent the prediction to the goal
@@ -185,3 +187,24 @@ def test_person_first_reaches_what_the_joint_block_solve_converges_to(recording)
     np.testing.assert_allclose(a.q, b.q, atol=0.02)
     np.testing.assert_allclose(a.human.key_points, b.human.key_points, atol=0.01)
     assert abs(a.human.goal_error - b.human.goal_error) < 0.005
+
+
+def test_late_frames_share_the_plans_network_pass(recording):
+    """Frames of missed cycles handed to plan() come back with the person's
+    prediction, equal to the predictor's own batched answer for them."""
+    planner = planner_for(recording, horizon=60)
+    now = feed(planner, recording, 50)
+    planner.set_goal([3.0, 1.0])
+    planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
+    late = planner.online.late_stamps(int(recording.stamps_ns[40]), int(1e9 / 10))
+    assert len(late) == 2
+    handed = []
+    planner.plan(now, on_human=lambda human, late: handed.append(late), late_stamps=late)
+    got = handed[0]
+    expected = planner.online.predict_many(late)
+    assert [p.last_stamp_ns for p in got] == late
+    for a, b in zip(got, expected):
+        assert a.horizon == planner.online.horizon
+        np.testing.assert_array_equal(a.stamps_ns, b.stamps_ns)
+        np.testing.assert_allclose(a.states_urdf, b.states_urdf, atol=1e-5)
+        np.testing.assert_allclose(a.key_points, b.key_points, atol=1e-5)

@@ -12,7 +12,7 @@ import torch
 from hmp_ros import state as state_layout
 from hmp_ros.model.checkpoint import ModelSpec
 from hmp_ros.model.continuity import canonical_windows
-from hmp_ros.model.predictor import MotionPredictor
+from hmp_ros.model.predictor import MotionPredictor, PreparedRollout
 
 
 @pytest.fixture
@@ -91,3 +91,20 @@ def test_predict_urdf(predictor, make_windows):
     assert isinstance(out, np.ndarray) and out.shape == (2, 15, 66)
     expected = state_layout.expmap_to_urdf(predictor.predict(expmap, 15).numpy())
     np.testing.assert_allclose(out, expected, atol=1e-6)
+
+
+def test_companions_ride_in_the_same_pass(predictor, make_windows):
+    """A prepared rollout with companion histories predicts each of them as
+    predict() would, and its own rollouts are those of a rollout without them."""
+    history = make_windows(3, 40)
+    # One companion on another exp-map branch: the branch is per history.
+    history[2, :, 3:6] *= (1 + 2 * math.pi / np.linalg.norm(history[2, -1, 3:6]))
+    alone = predictor.prepare(history[0])
+    rollout = PreparedRollout(predictor, history[0], companions=history[1:])
+    assert rollout.companions == 2 and alone.companions == 0
+    own, others = rollout.predict_with_companions(20)
+    assert others.shape == (2, 20, 66)
+    assert torch.allclose(own, alone.predict(20), atol=1e-10)
+    assert torch.allclose(others, predictor.predict(history[1:], 20), atol=1e-10)
+    delta = torch.randn(2, 20, 66, dtype=torch.float64) * 1e-3
+    assert torch.allclose(rollout(delta), alone(delta), atol=1e-10)
