@@ -30,6 +30,11 @@ def test_a_minute_with_the_robot_in_the_loop(minute):
     assert figures['latency_ms']['p95'] < 1000.0, soak.report(figures)
     # The node accounts for its own ticks in /diagnostics.
     assert figures['cycle_time_ms']['n'] > 100 and figures['plan_solve_time_ms']['n'] > 50
+    # Plans come from the newest frames (their first pose is stamped with one), and
+    # the person's prediction of a frame is out no later than the plan from it.
+    plan, person = figures['plan_latency_ms'], figures['latency_ms']
+    assert plan['n'] > 200, soak.report(figures)
+    assert person['p50'] <= plan['p50'], soak.report(figures)
 
 
 def test_under_two_cpu_bound_processes():
