@@ -194,6 +194,9 @@ class _Track:
     warm_stamp: Optional[int] = None   # newest stamp of the cycle the warm start came from
     goal: Optional[np.ndarray] = None
     goal_index: int = KEY_POINT_INDEX['rWrist']
+    # (warm_stamp, problem, delta) of the newest solve, for prepare(): valid while
+    # warm_stamp is the track's.
+    prepared: Optional[Tuple[int, Any, torch.Tensor]] = None
     # Histories replaced by resets since the current one was confirmed.
     set_aside: List[_History] = field(default_factory=list)
     # Chains of too-fast (stamp, state), each consistent in itself; the
@@ -857,6 +860,43 @@ class OnlinePredictor:
                           warm_started, warm_shift, summary, reason,
                           state_layout.expmap_to_urdf(network.numpy()), goal_error)
 
+    def preparation_due(self, person: str = DEFAULT_PERSON) -> bool:
+        """Whether the next cycle of ``person`` would linearise for want of fresh
+        goal rows (their carried rows are ``solver.carried_cycles`` old, or
+        missing) and :meth:`prepare` can give it some."""
+        limit = self.config.solver.carried_cycles
+        with self._lock:
+            track = self._tracks.get(person)
+            if track is None or track.prepared is None or limit <= 0 \
+                    or self.config.solver.method != 'gauss_newton':
+                return False
+            stamp, problem, _ = track.prepared
+            if stamp != track.warm_stamp or not track.warm.available \
+                    or problem._human_goal is None:
+                return False
+            return track.warm.goal_rows is None or track.warm.goal_rows_age >= limit
+
+    def prepare(self, person: str = DEFAULT_PERSON) -> bool:
+        """The preparation phase of a real-time iteration, for after a cycle's
+        prediction is published: when :meth:`preparation_due`, the exact goal
+        rows at the newest solution (one batched forward and backward pass, on
+        that cycle's history) become the warm start's, so that the next cycle
+        starts from them instead of linearising. True when it ran."""
+        if not self.preparation_due(person):
+            return False
+        with self._lock:
+            track = self._tracks[person]
+            stamp, problem, delta = track.prepared
+        from .optim.gauss_newton import goal_rows_at
+
+        rows = goal_rows_at(problem, delta, self.config.solver)
+        with self._lock:
+            if rows is None or track.warm_stamp != stamp:
+                return False
+            track.warm.set_goal_rows(rows)
+            track.prepared = None      # once per solution
+        return True
+
     def _solve(self, track: _Track, rollout, history: np.ndarray, newest: int, horizon: int,
                scene: Optional[Scene], goal, goal_index: int):
         """(optimised states or None, SolveResult, warm-started, network prediction)."""
@@ -898,5 +938,6 @@ class OnlinePredictor:
             return None, result, init is not None, network()
         track.warm.update(result.variables, result.goal_rows, result.linearisations > 0)
         track.warm_stamp = newest
+        track.prepared = (newest, problem, result.variables['delta'])
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
                 network())

@@ -107,6 +107,9 @@ KEY_POINTS_NS = 'hmp_predicted_key_points'
 LOG_THROTTLE_S = 5.0
 # Share of a prediction cycle the solver may use when the config sets no wall time.
 SOLVE_SHARE = 0.5
+# s: what a preparation phase (one batched forward and backward pass) is assumed to
+# take until one has been measured.
+PREPARATION_ESTIMATE_S = 0.03
 
 
 class PredictorNodeError(RuntimeError):
@@ -281,6 +284,9 @@ class PredictorNode(Node):
                                                float(param('odom_timeout')))
 
         self.model_path = model_path
+        self.preparations = 0            # solver preparation phases run between cycles
+        self.preparations_skipped = 0    # due, but no time left in the tick
+        self._preparation_s = PREPARATION_ESTIMATE_S
         self.invalid_messages = 0
         self.errors = 0
         self.predictions = 0
@@ -556,11 +562,33 @@ class PredictorNode(Node):
                 if self._plan_cycle(now, started):
                     return
             self._predict_cycle(now)
+            self._prepare_next(started)
         finally:
             self.cycles += 1
             self.last_cycle_s = time.perf_counter() - started
             if self.last_cycle_s > self._tick_period_s:
                 self.cycle_overruns += 1
+
+    def _prepare_next(self, started: float) -> None:
+        """The solver's preparation phase, after the cycle's prediction is out and
+        only if it fits the rest of the tick: fresh goal rows for the next cycle
+        (:meth:`OnlinePredictor.prepare`), which then needs no backward pass."""
+        online = self._online
+        if not online.optimise or not online.preparation_due():
+            return
+        if time.perf_counter() - started + self._preparation_s > self._tick_period_s:
+            self.preparations_skipped += 1
+            return
+        begin = time.perf_counter()
+        try:
+            prepared = online.prepare()
+        except Exception as err:  # noqa: BLE001 - the next cycle linearises as it would anyway
+            self.get_logger().warning(f'preparation failed: {err}',
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        if prepared:
+            self.preparations += 1
+            self._preparation_s = time.perf_counter() - begin
 
     def _answer_late_frames(self, now: int) -> None:
         """The frames of the prediction cycles missed since the last answer (at
@@ -773,6 +801,8 @@ class PredictorNode(Node):
             'uptime_s': f'{(now_ns - self.started_ns) / 1e9:.1f}',
             'cycles': self.cycles,
             'cycle_overruns': self.cycle_overruns,
+            'solver_preparations': self.preparations,
+            'solver_preparations_skipped': self.preparations_skipped,
             'last_cycle_time_ms': f'{self.last_cycle_s * 1e3:.1f}',
         }
         if latest is not None:

@@ -373,6 +373,13 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
         # the previous cycle ended with and their step lowered the cost).
         'goal_cycles_without_linearisation': (sum(1 for n in goal.linearisations if n == 0)
                                               / max(1, len(goal.linearisations))),
+        # The preparation phase after a cycle's publication (not in its cycle time):
+        # how often it ran, its time, and the compute of a frame with it (cycle + it).
+        'goal_preparations': len(goal.prepare_ms),
+        'goal_prepare_ms': percentiles(goal.prepare_ms),
+        'goal_compute_per_frame_ms': {**percentiles(goal.compute_ms),
+                                      'mean': (sum(goal.compute_ms) / len(goal.compute_ms)
+                                               if goal.compute_ms else None)},
         'goal_fell_back': goal.fell_back, 'goal_not_optimised': goal.not_optimised,
         'goal_warm_started': goal.warm_started,
         'goal_cost_ratio_p95': percentiles(goal_ratios)['p95'],
@@ -444,7 +451,12 @@ def _notes(s: BenchSettings, report, source, goal_clips, competitor_pid) -> List
         f"details.predict_sequential_ms: OnlinePredictor.step for one person after another",
         f"goal_cycle: {s.config or 'OptimizationConfig.default()'} (solver {d['goal_solver']}) "
         f"with wall_time {s.budget:g} s per cycle, warm-started as online; per-cycle time = "
-        f"predict_time + solve_time; goal = the true goal key point (the raising wrist) at "
+        f"predict_time + solve_time (frame in to prediction out); after each cycle the "
+        f"solver's preparation phase (OnlinePredictor.prepare: fresh goal rows when the "
+        f"carried ones are due, one forward and backward pass) ran "
+        f"{d['goal_preparations']} times, not in the cycle time: "
+        f"details.goal_prepare_ms, and details.goal_compute_per_frame_ms (cycle + "
+        f"preparation); goal = the true goal key point (the raising wrist) at "
         f"frame t + 30, the end of the horizon; goal error of the published prediction "
         f"(Prediction.goal_error); cycles from the reaching window's cycle (its observed "
         f"second ends at the raise onset) while frame t + 30 exists, at most {per_clip} per "

@@ -136,11 +136,16 @@ class GoalRun:
     warm_started: int = 0
     clips: int = 0
     problems: List[GoalProblem] = field(default_factory=list)
+    # The preparation phase after each cycle (OnlinePredictor.prepare), when it ran:
+    # not in cycle_ms (it follows the publication), in compute_ms (cycle + preparation).
+    prepare_ms: List[float] = field(default_factory=list)
+    compute_ms: List[float] = field(default_factory=list)
 
 
 def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: OptimizationConfig,
                 max_cycles: int, horizon: int = 30, reference_every: int = 0,
-                progress: Progress = _quiet, label: str = 'goal') -> GoalRun:
+                progress: Progress = _quiet, label: str = 'goal',
+                prepare: bool = True) -> GoalRun:
     """Stream every clip into an ``OnlinePredictor(optimise=True)``; each cycle
     the goal is the true position of the clip's goal key point at frame
     t + horizon (the end of the predicted horizon), as a probe would send it.
@@ -148,6 +153,8 @@ def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Optim
     Cycles run from the clip's ``first_cycle`` (once the history is full) while
     the goal frame exists, at most ``ceil(max_cycles / clips)`` per clip.
     Every ``reference_every``-th cycle (0: none) is kept as a :class:`GoalProblem`.
+    With ``prepare`` each cycle is followed, after its prediction is out, by the
+    predictor's preparation phase (:meth:`OnlinePredictor.prepare`), timed apart.
     """
     run = GoalRun()
     per_clip = max(1, math.ceil(max_cycles / max(1, len(clips))))
@@ -165,7 +172,14 @@ def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Optim
             goal = goals[i + horizon]
             online.set_goal(goal)
             prediction = online.step()
-            run.cycle_ms.append((prediction.predict_time + prediction.solve_time) * 1e3)
+            cycle_ms = (prediction.predict_time + prediction.solve_time) * 1e3
+            run.cycle_ms.append(cycle_ms)
+            started = time.perf_counter()
+            prepared = prepare and online.prepare()
+            prepare_ms = (time.perf_counter() - started) * 1e3 if prepared else 0.0
+            if prepared:
+                run.prepare_ms.append(prepare_ms)
+            run.compute_ms.append(cycle_ms + prepare_ms)
             run.solve_ms.append(prediction.solve_time * 1e3)
             run.predict_ms.append(prediction.predict_time * 1e3)
             run.goal_error.append(float(prediction.goal_error))

@@ -115,6 +115,13 @@ def format_table(report: Dict[str, Any]) -> str:
     rows += [
         ('goal cycle p50 / p95 [ms] (predict + solve)', _pair(g), str(counts.get('goal_cycles', ''))),
         ('  of which solve p50 / p95 [ms]', _pair(d.get('goal_solve_ms', {})), ''),
+        ('  linearising in the cycle [share of cycles]',
+         _fmt(1 - d['goal_cycles_without_linearisation'], 3)
+         if d.get('goal_cycles_without_linearisation') is not None else 'n/a', ''),
+        ('  preparations after publishing p50 / p95 [ms]', _pair(d.get('goal_prepare_ms', {})),
+         str(d.get('goal_preparations', ''))),
+        ('  compute per frame p50 / p95 [ms] (+ preparation)',
+         _pair(d.get('goal_compute_per_frame_ms', {})), ''),
         ('goal error median [m] (published)', _fmt(g['goal_error_m_median'], 4),
          str(counts.get('goal_cycles', ''))),
         ('goal cost_ratio (GN online / L-BFGS), median', _fmt(g['cost_ratio'], 3),

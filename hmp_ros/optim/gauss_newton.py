@@ -431,6 +431,33 @@ def _channels(config: SolverConfig) -> Tuple[int, ...]:
     return BASE_XY if config.delta_channels == 'base_xy' else tuple(range(66))
 
 
+def _solve_layout(problem: 'MotionProblem', config: SolverConfig) -> _Layout:
+    channels = _channels(config)
+    knots = config.delta_knots
+    if len(channels) < 66 and knots == 0:
+        knots = BASE_XY_KNOTS
+    basis = knot_basis(problem.horizon, knots) if problem.optimize_human else None
+    return _Layout(problem, basis, channels)
+
+
+def goal_rows_at(problem: 'MotionProblem', delta: torch.Tensor,
+                 config: SolverConfig = SolverConfig()) -> Optional[torch.Tensor]:
+    """The exact goal rows at ``delta`` (one batched forward and backward pass)
+    in the layout a solve of ``problem`` with ``config`` uses, for its
+    ``goal_rows`` argument; None unless the problem is goal-only.
+
+    The preparation phase of a real-time iteration: run after a cycle's
+    result is out, at its solution, it gives the next cycle fresh rows (one
+    frame's history behind) so that the next cycle need not linearise.
+    """
+    layout = _solve_layout(problem, config)
+    if not _goal_only(problem, layout):
+        return None
+    z = layout.z_from_delta(torch.as_tensor(delta).detach().to(problem.dtype))
+    rows = _linearise(problem, layout, z, None).rows
+    return rows if bool(torch.isfinite(rows).all()) else None
+
+
 def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
                        fallback: Mapping[str, torch.Tensor],
                        config: SolverConfig = SolverConfig(),
@@ -446,12 +473,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
         return _solve_blocks(problem, init, fallback, config)
     start = time.perf_counter()
     dtype = problem.dtype
-    channels = _channels(config)
-    knots = config.delta_knots
-    if len(channels) < 66 and knots == 0:
-        knots = BASE_XY_KNOTS
-    basis = knot_basis(problem.horizon, knots) if problem.optimize_human else None
-    layout = _Layout(problem, basis, channels)
+    layout = _solve_layout(problem, config)
     prior = _Prior(layout, problem)
     goal_only = _goal_only(problem, layout)
     carried = None

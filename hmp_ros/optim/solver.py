@@ -250,6 +250,11 @@ class WarmStart:
         self.goal_rows = None if goal_rows is None else goal_rows.detach()
         self.goal_rows_age = 0 if linearised else self.goal_rows_age + 1
 
+    def set_goal_rows(self, rows: torch.Tensor) -> None:
+        """Exact goal rows at the remembered solution (a preparation phase): fresh."""
+        self.goal_rows = rows.detach()
+        self.goal_rows_age = 0
+
     def reset(self) -> None:
         self._previous = None
         self.goal_rows = None

@@ -374,3 +374,31 @@ def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
     np.testing.assert_allclose(state_layout.urdf_to_expmap(late.network_states_urdf, time_axis=0),
                                plain_alone, atol=1e-5)
     assert np.abs(alone - plain_alone).max() > 1e-4     # the δ is not zero
+
+
+def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, motion):
+    """Carried goal rows are refreshed by a linearisation every carried_cycles
+    cycles; prepare(), run after a cycle is out, refreshes them beforehand, so
+    the next cycle takes its step from them instead of a backward pass."""
+    def run(prepare):
+        cfg = config(max_iterations=1, secant_steps=0, carried_cycles=1)
+        online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
+        fill(online, motion, 40)
+        plain = online.step()
+        online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.1, -0.05, 0.1]), 'rWrist')
+        counts = [online.step().solver['linearisations']]      # no rows yet: linearises
+        assert not online.preparation_due()                       # its rows are fresh
+        for k in range(3):
+            fill(online, motion, 1, start=40 + k)
+            if prepare and online.preparation_due():
+                assert online.prepare()
+                assert not online.preparation_due()
+            cycle = online.step()
+            assert cycle.optimised and cycle.warm_started
+            counts.append(cycle.solver['linearisations'])
+        return counts
+
+    # carried_cycles 1: every second cycle refreshes its rows in-cycle ...
+    assert run(prepare=False) == [1, 0, 1, 0]
+    # ... unless the preparation phase did it between the cycles.
+    assert run(prepare=True) == [1, 0, 0, 0]

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.executors import SingleThreadedExecutor
@@ -24,6 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from hmp_ros import state as state_layout
 from hmp_ros.kinematics import HumanModel
+from hmp_ros.resources import config_path
 from hmp_ros.scene.primitives import Scene, Sphere
 from hmp_ros.skeleton import DEFAULT_OFFSETS, KEY_POINT_INDEX, STATE_NAMES
 from hmp_ros.synth import synthesize
@@ -244,6 +246,29 @@ def test_goal_optimisation_and_robot_description(context, checkpoint, motion):
     assert len(run.node.online.scene) == 1
     assert prediction.optimised and diag['optimised'] == 'true' and 'solver_status' in diag
     assert float(diag['solve_time_ms']) > 0
+
+
+def test_goal_rows_are_prepared_between_cycles(context, checkpoint, motion, tmp_path):
+    # One step a cycle (as when the budget allows no more) and carried_cycles 1:
+    # every other cycle's goal rows are due for a refresh, which the node runs
+    # after publishing, in the rest of the tick (/diagnostics counts it).
+    settings = yaml.safe_load(config_path('optimization.yaml').read_text())
+    settings['solver'].update(carried_cycles=1, max_iterations=1, secant_steps=0)
+    yaml_path = tmp_path / 'carried_1.yaml'
+    yaml_path.write_text(yaml.safe_dump(settings))
+    with Running(context, checkpoint, horizon=15, rate_hz=10.0, optimise=True,
+                 config=str(yaml_path)) as run:
+        goal = PointStamped()
+        goal.header.frame_id = 'world'
+        goal.point.x, goal.point.y, goal.point.z = 0.4, -0.5, 1.3
+        run.harness.goal_pub.publish(goal)
+        assert run.wait_for(lambda: run.node.online.goal() is not None)
+        run.stream(motion, 0, 60, period_s=1 / 30)
+        assert run.wait_for(lambda: int(run.harness.last_diagnostic_values().get(
+            'solver_preparations', 0)) >= 2), run.harness.last_diagnostic_values()
+        diag = run.harness.last_diagnostic_values()
+    assert diag['optimised'] == 'true'
+    assert int(diag['solver_preparations_skipped']) >= 0
 
 
 def test_startup_errors(context, checkpoint, tmp_path):

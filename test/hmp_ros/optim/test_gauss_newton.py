@@ -226,3 +226,27 @@ def test_crossing_robot_yields_more_than_the_human(key_points, walker_crossing):
     # walk); the block solve's robot-first rule is what makes the robot yield.
     ref = runs['lbfgs']
     assert not ref['collision'] and ref['robot_path_increase'] < gn['robot_path_increase']
+
+
+def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_points):
+    # The preparation phase's rows: d(goal point)/d(delta), scaled as the goal
+    # residual, checked against central differences along random directions.
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
+    task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
+    problem = MotionProblem(GN, task, dtype=torch.float32)
+    delta = torch.full((30, 66), 1e-3)
+    rows = gn.goal_rows_at(problem, delta, GN.solver)
+    assert rows.shape == (3, 30 * 66) and rows.dtype == torch.float64
+    scale = np.sqrt(2 * GN.weights.goal)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        v = torch.as_tensor(rng.standard_normal((30, 66)) * 2e-4, dtype=torch.float32)
+        with torch.no_grad():
+            ahead, back = (kp(roll(delta + s * v))[-1, WRIST].double() for s in (1.0, -1.0))
+        finite = (ahead - back) / 2
+        linear = rows @ v.double().reshape(-1) / scale
+        assert float((linear - finite).norm()) < 0.05 * float(finite.norm()), (linear, finite)
+    # Not goal-only (an obstacle term): no rows to carry.
+    scene = Scene([Sphere(goal + np.array([0.0, 0.0, 1.0]), 0.1)])
+    assert gn.goal_rows_at(MotionProblem(GN, task, scene=scene, dtype=torch.float32),
+                           delta, GN.solver) is None
