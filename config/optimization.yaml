@@ -96,6 +96,12 @@ solver:
   # iteration on the true optimum); a carried step that does not lower the
   # cost also linearises. 0 = every cycle linearises.
   carried_cycles: 10
+  # Gauss-Newton, goal-only problems, online: take the carried step's trials from
+  # where the previous solution's goal point is expected, in the same rollout that
+  # evaluates the start point (one pass less a cycle). Off: the expectation is off
+  # by as much as the residual near convergence (bench clips: cycles 9 ms faster at
+  # the median, goal error 2.6 x as large).
+  speculative_step: false
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

@@ -926,7 +926,8 @@ class OnlinePredictor:
             init = track.warm.initial(horizon)
         rows = None if init is None else \
             track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles)
-        result = problem.solve(init, goal_rows=rows)
+        point = None if rows is None else track.warm.initial_goal_point()
+        result = problem.solve(init, goal_rows=rows, goal_point=point)
         if result.fell_back:
             track.warm.reset()
             track.warm_stamp = None
@@ -936,7 +937,11 @@ class OnlinePredictor:
         kept = result.no_progress and init is not None and 'states' in result.aux
         if result.no_progress and not kept:
             return None, result, init is not None, network()
-        track.warm.update(result.variables, result.goal_rows, result.linearisations > 0)
+        points = result.aux.get('key_points')
+        dims = 0 if goal is None else np.asarray(goal).size
+        track.warm.update(result.variables, result.goal_rows, result.linearisations > 0,
+                          None if points is None or not dims
+                          else points[:, goal_index, :dims].detach())
         track.warm_stamp = newest
         track.prepared = (newest, problem, result.variables['delta'])
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,

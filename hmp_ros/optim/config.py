@@ -78,6 +78,9 @@ class SolverConfig:
     carried_cycles: int = 10                # goal-only problems, online: consecutive cycles that start
                                             # from the previous cycle's goal rows (no backward pass)
                                             # before one linearises again; 0 = off
+    speculative_step: bool = False          # goal-only problems, online: the carried step's trials
+                                            # from the expected goal point, in the start point's
+                                            # rollout (one pass less; less converged)
 
 
 @dataclass(frozen=True)
@@ -201,6 +204,10 @@ def _check(cls, name, value, key):
             value = _number(value, key, nonnegative=True, integer=True)
             if value == 1:
                 raise ConfigError(f'{key} must be 0 (per step) or at least 2, got 1')
+            return value
+        if name == 'speculative_step':
+            if not isinstance(value, bool):
+                raise ConfigError(f'{key} must be true or false, got {value!r}')
             return value
         if name == 'line_search':
             if value not in (None, 'strong_wolfe'):

@@ -45,7 +45,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Dict, Mapping, Optional, Tuple
+from typing import TYPE_CHECKING, Dict, List, Mapping, Optional, Tuple
 
 import torch
 
@@ -461,13 +461,23 @@ def goal_rows_at(problem: 'MotionProblem', delta: torch.Tensor,
 def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
                        fallback: Mapping[str, torch.Tensor],
                        config: SolverConfig = SolverConfig(),
-                       goal_rows: Optional[torch.Tensor] = None) -> SolveResult:
+                       goal_rows: Optional[torch.Tensor] = None,
+                       goal_point: Optional[torch.Tensor] = None) -> SolveResult:
     """Minimise ``problem`` from ``init``; see the module docstring.
 
     ``goal_rows``: the previous cycle's :attr:`SolveResult.goal_rows`. With
     ``config.carried_cycles`` > 0 a goal-only solve then starts from them (one
     plain rollout at ``init``) instead of a linearisation; if that first step
-    does not lower the cost, the solve linearises as usual.
+    does not lower the cost, the solve linearises as usual. ``goal_point``
+    (with ``goal_rows`` and ``config.speculative_step``): where the goal key
+    point of ``init`` is expected (the previous solution's, carried on). The
+    first trial steps are then taken from that expectation in the same
+    batched rollout that evaluates ``init``, a speculative step: kept if it
+    lowers the true cost there, else the step is taken again from the true
+    goal point (a rollout more). Off by default: near convergence the
+    expectation's error is as large as the residual it stands for (measured
+    on the bench's reaching clips: cycles 9 ms faster at the median, the
+    published goal error 2.6 x as large).
     """
     if problem.optimize_human and problem.optimize_robot:
         return _solve_blocks(problem, init, fallback, config)
@@ -481,6 +491,11 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
             and bool(torch.isfinite(goal_rows).all()):
         carried = goal_rows.to(torch.float64)
+    speculated = None
+    if carried is not None and goal_point is not None and config.speculative_step:
+        point = torch.as_tensor(goal_point, dtype=torch.float64).reshape(-1)
+        if point.numel() == problem._human_goal.numel() and bool(torch.isfinite(point).all()):
+            speculated = point
     z = layout.z_from_delta(init['delta'].to(dtype)) if layout.nz else None
     x = init['x'].to(dtype) if layout.nx else None
     max_evals = config.max_evaluations or int(math.ceil(2.5 * config.max_iterations)) + 1
@@ -500,6 +515,13 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
     batched_trials = layout.nx == 0 and problem.human is not None and problem.human.batched
 
+    def trial_steps(model: _Linearisation, damping: float) -> List[torch.Tensor]:
+        d = _step(prior, model, damping, config.max_robot_step)
+        if not batched_trials:
+            return [d]
+        return [s * d for s in TRIAL_SCALES] + \
+            [_step(prior, model, damping * m, config.max_robot_step) for m in TRIAL_DAMPING]
+
     def evaluate(v0: torch.Tensor, model: _Linearisation, damping: float
                  ) -> Tuple[torch.Tensor, torch.Tensor, Evaluation, float]:
         """The best of the trial steps from ``v0`` (:data:`TRIAL_SCALES` of the
@@ -508,11 +530,8 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
         (point, step taken, evaluation, cost)."""
         nonlocal t_eval, evaluations
         t0 = time.perf_counter()
-        d = _step(prior, model, damping, config.max_robot_step)
-        steps = [d]
-        if batched_trials:
-            steps = [s * d for s in TRIAL_SCALES] + \
-                [_step(prior, model, damping * m, config.max_robot_step) for m in TRIAL_DAMPING]
+        steps = trial_steps(model, damping)
+        d = steps[0]
         with torch.no_grad():
             if len(steps) == 1:
                 zz, xx = layout.split(v0 + d)
@@ -541,7 +560,14 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             t0 = time.perf_counter()
             zz, xx = layout.split(v)
             from_carried = carried is not None
-            if from_carried:
+            speculative = None
+            if from_carried and speculated is not None and batched_trials:
+                lin, speculative = _speculative_carried_step(
+                    problem, layout, prior, v, carried, speculated,
+                    lambda model: trial_steps(model, mu), dtype)
+                t_eval = time.perf_counter() - t0
+                carried = None
+            elif from_carried:
                 lin = _carried_linearisation(problem, layout, prior, zz, v, carried)
                 t_eval = time.perf_counter() - t0
                 carried = None
@@ -559,8 +585,14 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             if goal_only:
                 model_rows = lin.rows
             accepted = False
+            if speculative is not None:
+                trial, d, ev, value = speculative
+                if math.isfinite(value) and value < lin.cost:
+                    accepted = True
+                    v, best_v, best_ev, best_cost = trial, trial, ev, value
+                    mu = max(mu / 3, MU_MIN)
             # A carried model gets one try: if its step fails, linearise exactly.
-            for attempt in range(1 if from_carried else MAX_RETRIES):
+            for attempt in range(0 if accepted else 1 if from_carried else MAX_RETRIES):
                 # A solve always gets its first trial step, whatever the clock says.
                 first = iterations == 0 and attempt == 0
                 if evaluations >= max_evals or (over_budget(t_eval) and not first):
@@ -640,7 +672,8 @@ def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) ->
     for point in points:
         zz, _ = layout.split(point)
         deltas.append(layout.delta(zz.to(dtype)))
-    states = problem.human.batch_rollout(torch.stack(deltas)).to(dtype)
+    # The network's own prediction rides in the same pass if the task lacks it.
+    states = _rollout_with_reference(problem.human, torch.stack(deltas)).to(dtype)
     points = problem.human.key_points_fn(states)           # one kinematics pass for all
     return [_detached(problem.evaluate({'delta': d}, human_states=s, human_key_points=p))
             for d, s, p in zip(deltas, states, points)]
@@ -672,18 +705,45 @@ def _broyden(problem: 'MotionProblem', rows: torch.Tensor, step: torch.Tensor,
 
 
 def _model_at(problem: 'MotionProblem', layout: _Layout, prior: _Prior, rows: torch.Tensor,
-              ev: Evaluation, v: torch.Tensor) -> Optional[_Linearisation]:
+              ev: Evaluation, v: torch.Tensor,
+              point: Optional[torch.Tensor] = None) -> Optional[_Linearisation]:
     """The Gauss-Newton model of a goal-only problem at ``v`` (evaluated in ``ev``)
     from goal rows there: the control term is exact (linear), the goal term's
-    gradient is rows^T r."""
+    gradient is rows^T r, r from the goal point of ``ev`` (or ``point``, an
+    expected one, with ``ev`` None)."""
     scale = math.sqrt(2 * problem.config.weights.goal)
     z, _ = layout.split(v)
     control = torch.einsum('ij,jc->ic', prior.mz, z.to(torch.float64)).reshape(-1)
     target = problem._human_goal.reshape(-1).to(torch.float64)
-    grad = control + rows.T @ (scale * (_goal_point(problem, ev) - target))
+    at = _goal_point(problem, ev) if point is None else point
+    grad = control + rows.T @ (scale * (at - target))
     if not (torch.isfinite(grad).all() and torch.isfinite(rows).all()):
         return None
-    return _Linearisation(float(ev.total), grad, rows, ev)
+    return _Linearisation(math.nan if ev is None else float(ev.total), grad, rows, ev)
+
+
+def _speculative_carried_step(problem: 'MotionProblem', layout: _Layout, prior: _Prior,
+                              v: torch.Tensor, rows: torch.Tensor, point: torch.Tensor,
+                              steps_of, dtype):
+    """The carried model at ``v`` and, from the same batched rollout, the best of
+    the trial steps taken from the expected goal point ``point``:
+    (model, (point, step, evaluation, cost)); the second is None when no
+    step could be formed. ``steps_of(model)`` gives the trial steps."""
+    expected = _model_at(problem, layout, prior, rows, None, v, point)
+    steps = [] if expected is None else steps_of(expected)
+    with torch.no_grad():
+        found = _evaluate_batch(problem, layout, [v] + [v + s for s in steps], dtype)
+    model = _model_at(problem, layout, prior, rows, found[0], v)
+    if model is None:
+        raise _Fallback('non-finite carried goal model')
+    if not steps:
+        return model, None
+    costs = [float(ev.total) for ev in found[1:]]
+    finite = [i for i, c in enumerate(costs) if math.isfinite(c)]
+    if not finite:
+        return model, None
+    i = min(finite, key=lambda j: costs[j])
+    return model, (v + steps[i], steps[i], found[1 + i], costs[i])
 
 
 def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:

@@ -363,14 +363,17 @@ class MotionProblem:
 
     def solve(self, init: Optional[Variables] = None,
               fallback: Optional[Variables] = None,
-              goal_rows: Optional[torch.Tensor] = None) -> SolveResult:
+              goal_rows: Optional[torch.Tensor] = None,
+              goal_point: Optional[torch.Tensor] = None) -> SolveResult:
         """Optimise from ``init`` (e.g. a warm start; default the unoptimised
         variables). If the guard trips, ``fallback`` is returned: by default the
         unoptimised variables (delta = 0, the robot's straight line); pass e.g.
         the previous robot plan to keep it instead. ``goal_rows``: a previous
-        solve's ``SolveResult.goal_rows`` (Gauss-Newton; see its module doc)."""
+        solve's ``SolveResult.goal_rows``, ``goal_point``: where ``init``'s goal
+        key point is expected (Gauss-Newton; see :func:`solve_gauss_newton`)."""
         init, fallback = self._complete(init, 'initial'), self._complete(fallback, 'fallback')
         if self.config.solver.method == 'gauss_newton':
             from .gauss_newton import solve_gauss_newton
-            return solve_gauss_newton(self, init, fallback, self.config.solver, goal_rows)
+            return solve_gauss_newton(self, init, fallback, self.config.solver, goal_rows,
+                                      goal_point)
         return solve(self.evaluate, init, fallback, self.config.solver)

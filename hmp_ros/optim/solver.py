@@ -241,14 +241,29 @@ class WarmStart:
         # delta's steps, shifted as delta is by :meth:`initial_goal_rows`.
         self.goal_rows: Optional[torch.Tensor] = None
         self.goal_rows_age = 0   # cycles since the rows came from a linearisation
+        self.goal_track: Optional[torch.Tensor] = None   # (T, dims) of the goal key point
 
     def update(self, variables: Mapping[str, torch.Tensor],
-               goal_rows: Optional[torch.Tensor] = None, linearised: bool = True) -> None:
+               goal_rows: Optional[torch.Tensor] = None, linearised: bool = True,
+               goal_track: Optional[torch.Tensor] = None) -> None:
         """Remember a solution (e.g. ``result.variables``, ``result.goal_rows``;
-        ``linearised``: whether that solve linearised, ``result.linearisations > 0``)."""
+        ``linearised``: whether that solve linearised, ``result.linearisations > 0``;
+        ``goal_track``: (T, dims) the goal key point along the solution)."""
         self._previous = {k: v.detach().clone() for k, v in variables.items()}
         self.goal_rows = None if goal_rows is None else goal_rows.detach()
         self.goal_rows_age = 0 if linearised else self.goal_rows_age + 1
+        self.goal_track = None if goal_track is None else \
+            torch.as_tensor(goal_track).detach().to(torch.float64).clone()
+
+    def initial_goal_point(self, shift: Optional[int] = None) -> Optional[torch.Tensor]:
+        """Where the goal key point of :meth:`initial`'s solution is expected: the
+        old solution's last point carried on at its last velocity for ``shift``
+        frames (its horizon's end moved on as much). None without a track."""
+        track = self.goal_track
+        if track is None or track.dim() != 2 or track.shape[0] < 2:
+            return None
+        shift = self.shift if shift is None else int(shift)
+        return track[-1] + shift * (track[-1] - track[-2])
 
     def set_goal_rows(self, rows: torch.Tensor) -> None:
         """Exact goal rows at the remembered solution (a preparation phase): fresh."""
@@ -258,6 +273,7 @@ class WarmStart:
     def reset(self) -> None:
         self._previous = None
         self.goal_rows = None
+        self.goal_track = None
         self.goal_rows_age = 0
 
     @property

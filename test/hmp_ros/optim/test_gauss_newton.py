@@ -250,3 +250,44 @@ def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_po
     scene = Scene([Sphere(goal + np.array([0.0, 0.0, 1.0]), 0.1)])
     assert gn.goal_rows_at(MotionProblem(GN, task, scene=scene, dtype=torch.float32),
                            delta, GN.solver) is None
+
+
+def test_a_speculative_carried_step_costs_one_pass(shipped, make_history, key_points):
+    # With the goal point the previous solution is expected at, the carried step's
+    # trials ride in the pass that evaluates the start point: one rollout in all,
+    # and the same decrease as the step taken after it (two rollouts).
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
+    cfg = GN.with_solver(max_iterations=1, max_evaluations=2, secant_steps=0,
+                         speculative_step=True)
+    first = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
+    moved = goal + np.array([0.02, 0.0, 0.0])
+    network = roll.predict(30)
+    with torch.no_grad():
+        at = kp(first.aux['states'])[-1, WRIST].double()
+
+    def second(point):
+        counting = CountingRollout(roll)
+        task = HumanTask(counting, kp, 30, goal=moved, goal_index=WRIST, batched=True,
+                         reference_states=network)
+        result = MotionProblem(cfg, task, dtype=torch.float32).solve(
+            first.variables, goal_rows=first.goal_rows, goal_point=point)
+        return result, counting
+
+    plain, counting = second(None)
+    assert counting.passes == 2 and plain.iterations == 1
+    # Off (the default), a goal point changes nothing.
+    task = HumanTask(CountingRollout(roll), kp, 30, goal=moved, goal_index=WRIST, batched=True,
+                     reference_states=network)
+    MotionProblem(cfg.with_solver(speculative_step=False), task, dtype=torch.float32).solve(
+        first.variables, goal_rows=first.goal_rows, goal_point=torch.zeros(3))
+    assert task.rollout.passes == 2
+    speculative, counting = second(at)                      # the point is known exactly here
+    assert counting.passes == 1 and counting.backward_passes == 0
+    assert speculative.iterations == 1 and speculative.linearisations == 0
+    assert speculative.cost_final < 0.5 * speculative.cost_initial
+    assert speculative.cost_final == pytest.approx(plain.cost_final, rel=0.05)
+    # An expectation far off: its trials do not lower the cost, the step is taken
+    # again from the true point (one pass more), as without one.
+    off, counting = second(at + torch.tensor([0.5, -0.5, 0.5], dtype=torch.float64))
+    assert counting.passes == 2 and off.iterations == 1
+    assert off.cost_final < off.cost_initial

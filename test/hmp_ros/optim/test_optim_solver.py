@@ -213,3 +213,16 @@ def test_bad_inputs():
         solve(lambda v: torch.zeros(()), {'a': torch.zeros(1)}, {'b': torch.zeros(1)})
     with pytest.raises(ValueError, match='scalar cost'):
         solve(lambda v: v['a'] * 2, {'a': torch.zeros(3)}, config=SolverConfig())
+
+
+def test_warm_start_expects_the_goal_point_carried_on():
+    warm = WarmStart(shift=2)
+    assert warm.initial_goal_point() is None
+    track = torch.tensor([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.3, 0.1, 1.0]])
+    warm.update({'delta': torch.zeros(3, 66)}, goal_track=track)
+    # the last point, on at the last step's velocity for the two frames shifted
+    torch.testing.assert_close(warm.initial_goal_point(),
+                               torch.tensor([0.7, 0.3, 1.0], dtype=torch.float64))
+    torch.testing.assert_close(warm.initial_goal_point(shift=0), track[-1].double())
+    warm.reset()
+    assert warm.initial_goal_point() is None
