@@ -1,0 +1,108 @@
+#!/usr/bin/env python3
+"""Online goal cycles of three solver set-ups, side by side on the same clips.
+
+    .venv/bin/python benchmarks/goal_cycles_side_by_side.py --clips 12 --out docs/results/bench/side_by_side
+
+The set-ups, each clip streamed through each in turn (so that the machine's
+drift over minutes falls on all three alike), as ``hmp bench`` streams its
+goal cycles (the test split's reaching windows, the goal the true wrist at
+the end of the horizon, ``--budget`` seconds per solve):
+
+* ``no_preparation``: the carried goal rows refreshed inside the cycle that
+  finds them due (no preparation phase);
+* ``prepared``: the shipped set-up, a preparation phase after each cycle
+  (:meth:`OnlinePredictor.prepare`), timed apart from the cycle;
+* ``speculative``: ``prepared`` plus ``solver.speculative_step``.
+
+Prints and writes (``--out``) per set-up: cycle p50 / p95, the share of
+cycles that linearised inside the cycle, the published goal error, the
+compute of a frame with its preparation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hmp_ros.bench import cycles  # noqa: E402
+from hmp_ros.bench import data as bench_data  # noqa: E402
+from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
+from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
+from hmp_ros.resources import models_path  # noqa: E402
+
+SETUPS = ('no_preparation', 'prepared', 'speculative')
+
+
+def summary(runs) -> dict:
+    cat = lambda name: np.concatenate([getattr(r, name) for r in runs]).astype(float)  # noqa: E731
+    cycle, compute = cat('cycle_ms'), cat('compute_ms')
+    lin, error = cat('linearisations'), cat('goal_error')
+    prepare = [v for r in runs for v in r.prepare_ms]
+    return {'cycles': int(cycle.size),
+            'cycle_p50_ms': float(np.percentile(cycle, 50)),
+            'cycle_p95_ms': float(np.percentile(cycle, 95)),
+            'linearising_share': float(np.mean(lin > 0)),
+            'goal_error_median_mm': float(np.median(error) * 1e3),
+            'goal_error_p90_mm': float(np.percentile(error, 90) * 1e3),
+            'preparations': len(prepare),
+            'compute_per_frame_mean_ms': float(compute.mean()),
+            'compute_per_frame_p95_ms': float(np.percentile(compute, 95))}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--data', type=Path, default=ROOT.parent / 'shared/data/bandai-namco-2')
+    parser.add_argument('--clips', type=int, default=12, help='reaching clips (12)')
+    parser.add_argument('--cycles', type=int, default=30, help='cycles per clip (30)')
+    parser.add_argument('--budget', type=float, default=0.025, help='s per solve (0.025)')
+    parser.add_argument('--out', type=Path, default=None)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    predictor = MotionPredictor.from_checkpoint(models_path('hmp_default.safetensors'))
+    clips = bench_data.reaching_clips(args.data, args.clips, predictor.rate)
+    if not clips:
+        parser.error(f'{args.data}: no reaching windows in the test split')
+    base = OptimizationConfig.default().with_solver(wall_time=args.budget)
+    configs = {'no_preparation': (base, False), 'prepared': (base, True),
+               'speculative': (base.with_solver(speculative_step=True), True)}
+    cycles.goal_cycles(predictor, clips[:1], base, 5, 30)            # untimed warm-up
+    runs = {name: [] for name in SETUPS}
+    for n, clip in enumerate(clips):
+        for name in SETUPS:
+            config, prepare = configs[name]
+            runs[name].append(cycles.goal_cycles(predictor, [clip], config, args.cycles, 30,
+                                                 prepare=prepare))
+        print(f'[side by side] clip {n + 1}/{len(clips)}', file=sys.stderr, flush=True)
+    result = {name: summary(r) for name, r in runs.items()}
+    lines = ['| set-up | cycles | cycle p50 / p95 [ms] | linearising in the cycle | '
+             'goal error median / p90 [mm] | preparations | compute per frame mean / p95 [ms] |',
+             '|---|---|---|---|---|---|---|']
+    for name, f in result.items():
+        lines.append(f"| {name} | {f['cycles']} | {f['cycle_p50_ms']:.1f} / {f['cycle_p95_ms']:.1f} "
+                     f"| {f['linearising_share']:.1%} | {f['goal_error_median_mm']:.1f} / "
+                     f"{f['goal_error_p90_mm']:.1f} | {f['preparations']} | "
+                     f"{f['compute_per_frame_mean_ms']:.1f} / {f['compute_per_frame_p95_ms']:.1f} |")
+    text = '\n'.join(lines)
+    print(text)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / 'side_by_side.json').write_text(json.dumps(
+            {'clips': len(clips), 'budget_s': args.budget, 'setups': result}, indent=1))
+        (args.out / 'README.md').write_text(
+            '# Goal cycles side by side\n\n`benchmarks/goal_cycles_side_by_side.py --clips '
+            f'{args.clips} --cycles {args.cycles} --budget {args.budget:g}`: each clip through '
+            'each set-up in turn, one torch thread, nothing else of the project running.\n\n'
+            + text + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
