@@ -34,6 +34,7 @@ from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
 
 HORIZONS_MS = (33.3, 125, 250, 375, 500, 625, 750, 875, 1000)
 DEFAULT_CONFIGS = ('rotation=none', 'full=all')
+SAVE_EVERY = 1000
 
 
 def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
@@ -44,7 +45,9 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
                '--out', str(out), '--hold-out-style', style, '--augment', augment,
                '--max-steps', str(args.steps), '--hidden', '256', '--layers', '3',
                '--batch', '64', '--lr', '1e-3', '--epochs', '1000', '--still-start',
-               '--val-every', str(args.steps), '--seed', '0', '--device', 'cpu',
+               # A checkpoint (and validation) every SAVE_EVERY steps: a long fold
+               # cut off by the end of a session resumes from its last one.
+               '--val-every', str(min(args.steps, SAVE_EVERY)), '--seed', '0', '--device', 'cpu',
                '--threads', str(args.threads), '--no-progress']
     if skip:
         command.append('--velocity-skip')
