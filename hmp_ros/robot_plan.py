@@ -6,7 +6,10 @@ never imports rclpy. It reads the person's history from an
 goal, and each :meth:`JointPlanner.plan` optimises the person's delta and the
 robot trajectory x together (c_H + c_R + c_j, :mod:`hmp_ros.optim`), warm
 started from the previous cycle's solution shifted by the frames the history
-advanced, under the cycle's time budget. The result is a :class:`RobotPlan`:
+advanced, under the cycle's time budget. When the robot yields (the person's
+share of c_j is 0, the default) that is the person's own solve first, handed
+out at once (``on_human``), then the robot's against it; otherwise block
+rounds of the joint problem. The result is a :class:`RobotPlan`:
 one robot configuration per predicted step (the first one the robot's state
 now), the human prediction it was planned against, and the predicted
 clearance.
