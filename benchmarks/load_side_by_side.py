@@ -28,7 +28,10 @@ from typing import Dict, List
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-WARM_UP_S = 10.0     # hmp_ros_nodes.soak.WARM_UP_S (kept here: the base may differ)
+sys.path.insert(0, str(ROOT))
+
+from hmp_ros_nodes.soak import WARM_UP_S  # noqa: E402  (this tree's: one rule for both)
+
 ROS_ENV = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
 
 

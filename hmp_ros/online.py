@@ -194,9 +194,9 @@ class _Track:
     warm_stamp: Optional[int] = None   # newest stamp of the cycle the warm start came from
     goal: Optional[np.ndarray] = None
     goal_index: int = KEY_POINT_INDEX['rWrist']
-    # (warm_stamp, problem, delta) of the newest solve, for prepare(): valid while
-    # warm_stamp is the track's.
-    prepared: Optional[Tuple[int, Any, torch.Tensor]] = None
+    # (warm_stamp, problem) of the newest solve, for prepare(): valid while
+    # warm_stamp is the track's (its solution is the warm start's).
+    prepared: Optional[Tuple[int, Any]] = None
     # Histories replaced by resets since the current one was confirmed.
     set_aside: List[_History] = field(default_factory=list)
     # Chains of too-fast (stamp, state), each consistent in itself; the
@@ -870,9 +870,9 @@ class OnlinePredictor:
             if track is None or track.prepared is None or limit <= 0 \
                     or self.config.solver.method != 'gauss_newton':
                 return False
-            stamp, problem, _ = track.prepared
+            stamp, problem = track.prepared
             if stamp != track.warm_stamp or not track.warm.available \
-                    or problem._human_goal is None:
+                    or problem.human.goal is None:
                 return False
             return track.warm.goal_rows is None or track.warm.goal_rows_age >= limit
 
@@ -886,7 +886,8 @@ class OnlinePredictor:
             return False
         with self._lock:
             track = self._tracks[person]
-            stamp, problem, delta = track.prepared
+            stamp, problem = track.prepared
+            delta = track.warm.initial(problem.horizon, shift=0)['delta']   # the solution
         from .optim.gauss_newton import goal_rows_at
 
         rows = goal_rows_at(problem, delta, self.config.solver)
@@ -943,6 +944,6 @@ class OnlinePredictor:
                           None if points is None or not dims
                           else points[:, goal_index, :dims].detach())
         track.warm_stamp = newest
-        track.prepared = (newest, problem, result.variables['delta'])
+        track.prepared = (newest, problem)
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
                 network())

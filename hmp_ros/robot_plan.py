@@ -126,7 +126,6 @@ class JointPlanner:
         self._goal: Optional[np.ndarray] = None
         self._warm = WarmStart()
         self._warm_stamp: Optional[int] = None
-        self._person_rows: Tuple[Optional[torch.Tensor], bool] = (None, True)
         self.plans = 0
         self.stops = 0
 
@@ -222,12 +221,14 @@ class JointPlanner:
         init = self._warm_init(cycle)
         handed = None if on_human is None else (lambda human: on_human(human, cycle.late))
         if self.config.human_robot.human_share == 0:
-            human, result, solve_time = self._plan_person_first(cycle, config, init, handed)
+            human, result, solve_time, rows = self._plan_person_first(cycle, config, init,
+                                                                      handed)
         else:
             human, result, solve_time = self._plan_jointly(cycle, config, init)
+            rows = None
             if handed is not None:
                 handed(human)
-        return self._finish(cycle, result, human, solve_time, init is not None)
+        return self._finish(cycle, result, human, solve_time, init is not None, rows)
 
     def _begin(self, now_ns: int, late_stamps: Sequence[int] = ()) -> '_Cycle':
         """The cycle's inputs, the network's own prediction over the plan horizon
@@ -237,12 +238,14 @@ class JointPlanner:
         history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
         dtype = predictor.dtype
         start = time.perf_counter()
-        ends, late_histories = online.histories_at([(self.person, int(s)) for s in late_stamps])
         late: List[Prediction] = []
-        if any(online.owes_delta(p, e) for p, e in ends):
+        if any(online.owes_delta(self.person, s) for s in late_stamps):
             # They carry the newest solve's delta: a pass of their own (with and without it).
-            late, ends, late_histories = online.predict_many([e for _, e in ends], self.person,
-                                                             now_ns), [], None
+            late = online.predict_many(late_stamps, self.person, now_ns)
+            ends, late_histories = [], None
+        else:
+            ends, late_histories = online.histories_at([(self.person, int(s))
+                                                        for s in late_stamps])
         rollout = PreparedRollout(predictor, history, companions=late_histories)
         network, late_states = rollout.predict_with_companions(max(self.horizon, online.horizon))
         network = network[:self.horizon].detach()
@@ -327,11 +330,10 @@ class JointPlanner:
             human_states=states, human_key_points=points)
         result = robot_problem.solve(None if init is None else {'x': init['x']})
         result.variables = {'delta': delta.detach(), 'x': result.variables['x']}
-        if human_result is not None and not human_result.failed and not result.failed:
-            self._person_rows = (human_result.goal_rows, human_result.linearisations > 0)
-        else:
-            self._person_rows = (None, True)
-        return human, result, time.perf_counter() - start
+        # The person's goal rows, for the next plan's warm start: (rows, linearised).
+        rows = (human_result.goal_rows, human_result.linearisations > 0) \
+            if human_result is not None and not human_result.failed else None
+        return human, result, time.perf_counter() - start, rows
 
     def _plan_jointly(self, cycle: '_Cycle', config: OptimizationConfig,
                       init: Optional[Dict[str, torch.Tensor]]):
@@ -340,7 +342,6 @@ class JointPlanner:
         start = time.perf_counter()
         result = self._problem(cycle, config).solve(init)
         solve_time = time.perf_counter() - start
-        self._person_rows = (None, True)
         if result.failed:
             states, points = cycle.network, cycle.network_points
         else:
@@ -389,9 +390,12 @@ class JointPlanner:
                 cycle.network.double().numpy()), goal_error=goal_error)
 
     def _finish(self, cycle: '_Cycle', result, human: Prediction, solve_time: float,
-                warm_started: bool) -> RobotPlan:
+                warm_started: bool,
+                person_rows: Optional[Tuple[Optional[torch.Tensor], bool]] = None) -> RobotPlan:
         """The robot plan of a solve: its trajectory, or a stopping plan when the
-        solve failed (the plan is then unchecked, so the robot stops where it is)."""
+        solve failed (the plan is then unchecked, so the robot stops where it is).
+        ``person_rows``: (goal rows, linearised) of the person's solve, kept with
+        the warm start."""
         horizon, state, goal = self.horizon, cycle.state, cycle.goal
         stamps = cycle.newest + np.round(np.arange(horizon + 1)
                                          * self.online.frame_ns).astype(np.int64)
@@ -403,7 +407,7 @@ class JointPlanner:
             self.stops += 1
             q = np.repeat(state.q[None], horizon + 1, axis=0)
         else:
-            rows, linearised = self._person_rows
+            rows, linearised = person_rows if person_rows is not None else (None, True)
             self._warm.update(result.variables, rows, linearised)
             self._warm_stamp = cycle.newest
             x = result.variables['x'].detach().double().numpy()

@@ -596,7 +596,11 @@ class PredictorNode(Node):
         between two ticks), predicted in one batched pass; the newest frame
         gets the cycle's full step."""
         missed = self._online.late_stamps(self._last_predicted, self._predict_period_ns)
-        for earlier in self._online.predict_many(missed, now_ns=now):
+        self._publish_late(self._online.predict_many(missed, now_ns=now))
+
+    def _publish_late(self, predictions: List[Prediction]) -> None:
+        """Answers to frames of missed cycles, oldest first (trajectory and key points)."""
+        for earlier in predictions:
             self.predictions += 1
             self._publish_prediction(earlier, full=False)
 
@@ -677,9 +681,7 @@ class PredictorNode(Node):
             # The person's prediction goes out when it is final, which by default
             # (the robot yields) is before the robot's solve; the frames of missed
             # cycles (from the plan's own network pass) just before it.
-            for earlier in late:
-                self.predictions += 1
-                self._publish_prediction(earlier, full=False)
+            self._publish_late(late)
             if human.horizon > self._online.horizon:   # published like every prediction
                 human = _first_frames(human, self._online.horizon)
             self._answered(human, now, None)

@@ -159,27 +159,12 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
     start_ns = int(start * 1e9)
     sent_at = {stamp: at for stamp, at in sent}
     trajectories = probe.received('trajectory')
-    latency, arrivals, seen = [], [], set()
-    for r in trajectories:
-        stamp = trajectory_stamp_ns(r.msg)
-        if stamp in sent_at:
-            arrivals.append(r.monotonic_ns)
-            # A frame's latency is that of its first answer: when the person
-            # pauses, plans for the moving robot re-publish the person's
-            # prediction of the same newest frame, which is no queue.
-            if stamp not in seen:
-                seen.add(stamp)
-                # Stamp to arrival on one wall clock (probe and node share the machine).
-                latency.append(((r.wall_ns - stamp) / 1e6, (sent_at[stamp] - start_ns) / 1e9))
+    arrivals = [r.monotonic_ns for r in trajectories if trajectory_stamp_ns(r.msg) in sent_at]
+    latency = _first_answer_latencies(trajectories, sent_at, start_ns)
     # Plan latency: from the stamp of the newest frame a plan was made from (its
-    # first pose's) to the plan's arrival, once per stamp as for predictions.
-    plan_latency, plan_seen = [], set()
-    for r in probe.received('plan'):
-        stamp = trajectory_stamp_ns(r.msg)
-        if stamp in sent_at and stamp not in plan_seen:
-            plan_seen.add(stamp)
-            if (sent_at[stamp] - start_ns) / 1e9 >= WARM_UP_S:
-                plan_latency.append((r.wall_ns - stamp) / 1e6)
+    # first pose's) to the plan's arrival.
+    plan_latency = [v for v, t in _first_answer_latencies(probe.received('plan'), sent_at,
+                                                          start_ns) if t >= WARM_UP_S]
     # Missed cycles: ticks of the node's cycle, one person playing (after the
     # first second of each, which only fills the history), without a prediction.
     period_ns = int(1e9 / rate_hz)
@@ -223,6 +208,23 @@ def _figures(duration_s, load, rate_hz, start, sent, playing, memory, probe, ali
         'diagnostics': diagnostics,
         'node_output_tail': output[-3000:],
     }
+
+
+def _first_answer_latencies(received, sent_at: Dict[int, int], start_ns: int):
+    """(latency ms, seconds into the run the frame was sent) of each sent frame's
+    first answer among ``received`` (messages stamped with the frame's stamp).
+
+    A frame counts once, at its first answer: when the person pauses, plans for
+    the moving robot re-publish the person's prediction of the same newest
+    frame, which is no queue. Stamp to arrival on one wall clock (probe and
+    node share the machine)."""
+    out, seen = [], set()
+    for r in received:
+        stamp = trajectory_stamp_ns(r.msg)
+        if stamp in sent_at and stamp not in seen:
+            seen.add(stamp)
+            out.append(((r.wall_ns - stamp) / 1e6, (sent_at[stamp] - start_ns) / 1e9))
+    return out
 
 
 def _cycle_times(probe: Probe):
