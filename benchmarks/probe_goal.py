@@ -8,7 +8,8 @@ the published end-of-horizon wrist (/human/predicted_key_points) and the goal.
 ``--content walk`` (default) plays the shipped test-split walks of bags/;
 ``raise-up-right-hand`` extracts test-split raises from ../shared. Each clip
 starts with 1.5 s of its first frame (the person standing), so that the
-predictor has its history before the motion.
+predictor has its history before the motion, and with the subject's URDF on
+/human/robot_description (transient local), as a recording carries it.
 
 The node runs in its own process; this process plays the clip. ROS traffic
 stays on this machine (set ROS_DOMAIN_ID to keep it apart from other graphs).
@@ -48,7 +49,9 @@ def main(argv=None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.serialization import deserialize_message
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
 
     from hmp_ros import dataset
@@ -74,6 +77,12 @@ def main(argv=None) -> int:
     probe = Node('hmp_goal_probe')
     states_pub = probe.create_publisher(JointState, '/human/joint_states', 50)
     goal_pub = probe.create_publisher(PointStamped, '/human/goal', 50)
+    # The subject's own URDF, as a recording carries it: the goal is that subject's
+    # wrist, and the default adult's segment lengths would shift it by centimetres.
+    description_pub = probe.create_publisher(
+        String, '/human/robot_description',
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
     raw = []
     probe.create_subscription(MarkerArray, '/human/predicted_key_points', raw.append, 100,
                               raw=True)
@@ -93,6 +102,8 @@ def main(argv=None) -> int:
         offset = 10**12
         lead = 45   # 1.5 s standing still before the clip
         for motion in motions:
+            description_pub.publish(String(data=motion.model.to_urdf()))
+            time.sleep(0.5)
             states = np.concatenate((np.repeat(motion.states[:1], lead, 0), motion.states))
             truth = motion.model.key_points(states)[:, wrist]
             for i in range(len(states) - 30):
