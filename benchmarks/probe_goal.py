@@ -52,6 +52,7 @@ def main(argv=None) -> int:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
+    from trajectory_msgs.msg import JointTrajectory
     from visualization_msgs.msg import MarkerArray
 
     from hmp_ros import dataset
@@ -86,6 +87,12 @@ def main(argv=None) -> int:
     raw = []
     probe.create_subscription(MarkerArray, '/human/predicted_key_points', raw.append, 100,
                               raw=True)
+    # The node publishes the network's own trajectory with a cycle's own (solved)
+    # answer only, not with the frames it answers late: it tells the two apart.
+    solved_stamps = set()
+    probe.create_subscription(
+        JointTrajectory, '/human/network_trajectory',
+        lambda m: solved_stamps.add(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 100)
     executor = SingleThreadedExecutor()
     executor.add_node(probe)
     spin = threading.Thread(target=executor.spin, daemon=True)
@@ -124,7 +131,7 @@ def main(argv=None) -> int:
         executor.shutdown()
         node.terminate()
         node.wait(timeout=10)
-    errors, answered = [], set()
+    errors, answered, solved = [], set(), []
     for blob in raw:
         msg = deserialize_message(blob, MarkerArray)
         marker = next(m for m in msg.markers if m.id == wrist)
@@ -133,10 +140,19 @@ def main(argv=None) -> int:
             p = marker.points[-1]
             answered.add(stamp)
             errors.append(float(np.linalg.norm(np.array([p.x, p.y, p.z]) - goals[stamp])))
+            solved.append(stamp in solved_stamps)
     fraction = len(answered & set(sent)) / max(1, len(sent))
-    print(f'probe: {len(motions)} held-out {args.content} clips, {len(sent)} frames; answered {fraction:.1%}; end-of-horizon wrist to goal: median '
-          f'{np.median(errors) * 100:.1f} cm, p95 {np.percentile(errors, 95) * 100:.1f} cm '
-          f'({len(errors)} predictions)')
+    errors, solved = np.asarray(errors), np.asarray(solved, dtype=bool)
+
+    def median_cm(values) -> str:
+        return f'{np.median(values) * 100:.1f} cm' if len(values) else '-'
+
+    print(f'probe: {len(motions)} held-out {args.content} clips, {len(sent)} frames; answered '
+          f'{fraction:.1%}; end-of-horizon wrist to goal: median {median_cm(errors)}, p95 '
+          f'{np.percentile(errors, 95) * 100:.1f} cm ({len(errors)} predictions: '
+          f'{int(solved.sum())} solved in their own cycle, median {median_cm(errors[solved])}; '
+          f'{int((~solved).sum())} answered late with the newest delta shifted, median '
+          f'{median_cm(errors[~solved])})')
     return 0
 
 

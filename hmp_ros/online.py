@@ -88,7 +88,7 @@ from . import limits
 from . import rotations
 from . import state as state_layout
 from .kinematics import HumanModel
-from .model.predictor import MotionPredictor
+from .model.predictor import MotionPredictor, PreparedRollout
 from .optim.config import OptimizationConfig
 from .optim.problem import HumanTask, MotionProblem
 from .optim.solver import WarmStart
@@ -718,8 +718,13 @@ class OnlinePredictor:
         ends, histories = self.histories_at(wanted)
         if not ends:
             return []
+        deltas = [self._late_delta(person, end, self.horizon) for person, end in ends]
+        return self._batch_pass(ends, histories, deltas, now_ns)
+
+    def _batch_pass(self, ends, histories: np.ndarray, deltas, now_ns: Optional[int]
+                    ) -> List[Prediction]:
+        """One batched pass for (person, end stamp) pairs, their histories and deltas."""
         horizon = self.horizon
-        deltas = [self._late_delta(person, end, horizon) for person, end in ends]
         start = time.perf_counter()
         network = None
         if any(d is not None for d in deltas):
@@ -797,6 +802,16 @@ class OnlinePredictor:
         ``now_ns`` (default: the newest stamp) only sets ``Prediction.age``.
         Raises :class:`NotReadyError` while :meth:`ready` is False.
         """
+        return self.step_with_late(now_ns, (), person)[0]
+
+    def step_with_late(self, now_ns: Optional[int], late_stamps: Sequence[int],
+                       person: str = DEFAULT_PERSON) -> Tuple[Prediction, List[Prediction]]:
+        """:meth:`step`, and the answers :meth:`predict_many` would give for
+        ``late_stamps`` (earlier frames owed one), computed in the cycle's own
+        network passes: their histories ride in its encoder pass and their rows in
+        its first decoder pass (the solver's, when it optimises), which costs
+        far less than a pass of their own. Where a cycle cannot carry them they
+        get that pass after all; the answers are the same either way."""
         grid, history_urdf = self.history(person)
         newest = int(grid[-1])
         with self._lock:
@@ -804,14 +819,30 @@ class OnlinePredictor:
             goal, goal_index, scene = track.goal, track.goal_index, self.scene
         horizon = self.horizon
         history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
+        late_ends, late_histories = self.histories_at([(person, int(s)) for s in late_stamps])
+        # Read before this cycle's solve replaces the warm start, as predict_many would.
+        late_deltas = [self._late_delta(p, end, horizon) for p, end in late_ends]
 
         start = time.perf_counter()
-        rollout = self.predictor.prepare(history)
+        rollout = self.predictor.prepare(history) if late_histories is None else \
+            PreparedRollout(self.predictor, history, companions=late_histories)
         solving = self.optimise and (goal is not None or scene is not None)
-        network = None
+        network = late_states = None
         if not solving:
-            network = rollout.predict(horizon).detach().cpu().to(torch.float64)
+            if late_ends and all(d is None for d in late_deltas):
+                network, late_states = rollout.predict_with_companions(horizon)
+                network, late_states = network.detach(), late_states.detach()
+            else:
+                network = rollout.predict(horizon).detach()
+            network = network.cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
+        companions = None
+        if solving and late_ends:
+            # Each late frame's rows: with its delta, and (if any has one) without it.
+            delta = torch.as_tensor(np.stack([np.zeros((horizon, STATE_DIM)) if d is None else d
+                                              for d in late_deltas]))
+            companions = delta if all(d is None for d in late_deltas) else \
+                torch.cat((delta, torch.zeros_like(delta)))
 
         optimised = fell_back = warm_started = False
         warm_shift = 0
@@ -826,8 +857,8 @@ class OnlinePredictor:
             # The network's own prediction comes out of the solver's first batched
             # pass (one row more), not from a rollout of its own: solve_time holds it.
             start = time.perf_counter()
-            states, result, warm_started, network = self._solve(
-                track, rollout, history, newest, horizon, scene, goal, goal_index)
+            states, result, warm_started, network, late_states = self._solve(
+                track, rollout, history, newest, horizon, scene, goal, goal_index, companions)
             warm_shift = track.warm.shift if warm_started else 0
             solve_time = time.perf_counter() - start
             summary = result.summary()
@@ -855,10 +886,27 @@ class OnlinePredictor:
             goal_error = float(np.linalg.norm(key_points[-1, goal_index, :goal.size] - goal))
         stamps = newest + np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
         age = 0.0 if now_ns is None else (int(now_ns) - newest) / NS_PER_S
-        return Prediction(person, stamps, state_layout.expmap_to_urdf(future.numpy()), key_points,
-                          optimised, fell_back, solve_time, predict_time, newest, self.rate, age,
-                          warm_started, warm_shift, summary, reason,
-                          state_layout.expmap_to_urdf(network.numpy()), goal_error)
+        prediction = Prediction(person, stamps, state_layout.expmap_to_urdf(future.numpy()),
+                                key_points, optimised, fell_back, solve_time, predict_time,
+                                newest, self.rate, age, warm_started, warm_shift, summary, reason,
+                                state_layout.expmap_to_urdf(network.numpy()), goal_error)
+        return prediction, self._late_answers(late_ends, late_histories, late_deltas, late_states,
+                                              predict_time, now_ns)
+
+    def _late_answers(self, ends, histories: Optional[np.ndarray], deltas,
+                      states: Optional[torch.Tensor], predict_time: float,
+                      now_ns: Optional[int]) -> List[Prediction]:
+        """The answers of :meth:`step_with_late`'s late frames from the rows its
+        passes carried (``states``: with delta, then, if any has one, without),
+        or from a pass of their own (the same deltas) when none did."""
+        if not ends:
+            return []
+        if states is None:
+            return self._batch_pass(ends, histories, deltas, now_ns)
+        count = len(ends)
+        future = states[:count]
+        network = states[count:2 * count] if states.shape[0] >= 2 * count else None
+        return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
 
     def preparation_due(self, person: str = DEFAULT_PERSON) -> bool:
         """Whether the next cycle of ``person`` would linearise for want of fresh
@@ -899,8 +947,10 @@ class OnlinePredictor:
         return True
 
     def _solve(self, track: _Track, rollout, history: np.ndarray, newest: int, horizon: int,
-               scene: Optional[Scene], goal, goal_index: int):
-        """(optimised states or None, SolveResult, warm-started, network prediction)."""
+               scene: Optional[Scene], goal, goal_index: int,
+               companions: Optional[torch.Tensor] = None):
+        """(optimised states or None, SolveResult, warm-started, network prediction,
+        states of the ``companions`` rows (HumanTask.companion_deltas) or None)."""
         predictor, human = self.predictor, self.human
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
@@ -912,6 +962,7 @@ class OnlinePredictor:
                 torch.as_tensor(history[-1:], dtype=dtype), 'expmap')[0]
         task = HumanTask(rollout, key_points_fn, horizon, goal=goal, goal_index=goal_index,
                          start_points=start_points, batched=True)
+        task.companion_deltas = companions
         problem = MotionProblem(self.config, task, scene=scene, dtype=dtype)
 
         def network() -> torch.Tensor:
@@ -932,12 +983,12 @@ class OnlinePredictor:
         if result.fell_back:
             track.warm.reset()
             track.warm_stamp = None
-            return None, result, init is not None, network()
+            return None, result, init is not None, network(), task.companion_states
         # No step within the budget from a warm start: that start point, the previous
         # cycle's solution evaluated on this cycle's history and goal, is kept.
         kept = result.no_progress and init is not None and 'states' in result.aux
         if result.no_progress and not kept:
-            return None, result, init is not None, network()
+            return None, result, init is not None, network(), task.companion_states
         points = result.aux.get('key_points')
         dims = 0 if goal is None else np.asarray(goal).size
         track.warm.update(result.variables, result.goal_rows, result.linearisations > 0,
@@ -946,4 +997,4 @@ class OnlinePredictor:
         track.warm_stamp = newest
         track.prepared = (newest, problem)
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
-                network())
+                network(), task.companion_states)

@@ -590,13 +590,11 @@ class PredictorNode(Node):
             self.preparations += 1
             self._preparation_s = time.perf_counter() - begin
 
-    def _answer_late_frames(self, now: int) -> None:
+    def _late_stamps(self) -> List[int]:
         """The frames of the prediction cycles missed since the last answer (at
         most one per 1 / rate_hz: a 30 Hz stream at rate_hz 10 owes no frame
-        between two ticks), predicted in one batched pass; the newest frame
-        gets the cycle's full step."""
-        missed = self._online.late_stamps(self._last_predicted, self._predict_period_ns)
-        self._publish_late(self._online.predict_many(missed, now_ns=now))
+        between two ticks); the newest frame gets the cycle's full step."""
+        return self._online.late_stamps(self._last_predicted, self._predict_period_ns)
 
     def _publish_late(self, predictions: List[Prediction]) -> None:
         """Answers to frames of missed cycles, oldest first (trajectory and key points)."""
@@ -631,14 +629,15 @@ class PredictorNode(Node):
             self._publish_diagnostics(now, None, 'no new state since the last prediction')
             return
         try:
-            self._answer_late_frames(now)
-            prediction = self._online.step(now)
+            # The missed frames ride in the cycle's own network passes.
+            prediction, late = self._online.step_with_late(now, self._late_stamps())
         except Exception as err:  # noqa: BLE001 - a cycle may fail, the node must not
             self.errors += 1
             self.get_logger().error(f'prediction failed ({self.errors} so far): {err}',
                                     throttle_duration_sec=LOG_THROTTLE_S)
             self._publish_diagnostics(now, None, f'prediction failed: {err}', error=True)
             return
+        self._publish_late(late)
         self._answered(prediction, now, prediction.reason or 'optimised')
 
     def _publish_prediction(self, prediction: Prediction, full: bool = True) -> None:
@@ -688,7 +687,7 @@ class PredictorNode(Node):
             answered.append(human)
 
         try:
-            late = self._online.late_stamps(self._last_predicted, self._predict_period_ns)
+            late = self._late_stamps()
             plan = planner.plan(now, self._plan_budget(started), on_human=publish_person,
                                 late_stamps=late)
         except PlannerNotReady as err:

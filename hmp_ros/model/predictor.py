@@ -207,6 +207,33 @@ class PreparedRollout:
         """Histories encoded beside this person's (``companions`` of the constructor)."""
         return int(self._all[0].shape[0] - 1)
 
+    def rollout_with_companions(self, delta: torch.Tensor, companion_delta: torch.Tensor
+                                ) -> Tuple[torch.Tensor, torch.Tensor]:
+        """``self(delta)`` for a batch (B, T, 66) and, in the same decoder pass, the
+        companion histories continued with ``companion_delta`` (C', T, 66): row i
+        continues companion ``i % companions`` (so several δ per companion fit one
+        call). Returns ((B, T, 66), (C', T, 66)); gradients flow to ``delta``."""
+        count = self.companions
+        delta = torch.as_tensor(delta).to(device=self.predictor.device, dtype=self.dtype)
+        others = torch.as_tensor(companion_delta).to(device=self.predictor.device,
+                                                     dtype=self.dtype).detach()
+        if delta.dim() != 3 or others.dim() != 3 or delta.shape[1:] != others.shape[1:] \
+                or delta.shape[-1] != STATE_DIM:
+            raise ValueError(f'delta and companion_delta must be (B, T, {STATE_DIM}) and '
+                             f'(C, T, {STATE_DIM}), got {tuple(delta.shape)} and '
+                             f'{tuple(others.shape)}')
+        if count == 0 or others.shape[0] % count:
+            raise ValueError(f'companion_delta needs a multiple of the {count} companion '
+                             f'histories in rows, got {others.shape[0]}')
+        last_state, first_velocity, hidden, branch = self._all
+        rows = torch.cat((torch.zeros(delta.shape[0], dtype=torch.long),
+                          1 + torch.arange(others.shape[0]) % count))
+        out = self.predictor.decoder.decode(last_state[rows], first_velocity[rows],
+                                            hidden[:, rows].contiguous(), int(delta.shape[1]),
+                                            torch.cat((delta, others)))
+        out = apply_branch(out, branch[rows])
+        return out[:delta.shape[0]], out[delta.shape[0]:]
+
     def predict_with_companions(self, horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
         """((horizon, 66), (C, horizon, 66)): the network's own prediction of this
         person and of each companion history, in one decoder pass."""

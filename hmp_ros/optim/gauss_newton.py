@@ -748,19 +748,32 @@ def _speculative_carried_step(problem: 'MotionProblem', layout: _Layout, prior: 
 
 def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
     """``human.batch_rollout(batch)`` (B, T, 66; row 0 the current delta), filling in
-    ``human.reference_states`` (the network's own prediction, delta = 0) if the
-    task lacks it: row 0 when delta is zero, else one more zero row of the same
-    batched pass (a batch row costs far less than a rollout of its own: the
-    weights, not the batch, bound a step)."""
-    if human.reference_states is not None or not human.batched:
+    what the task still lacks from the same batched pass (a batch row costs far
+    less than a rollout of its own: the weights, not the batch, bound a step):
+
+    * ``human.reference_states``, the network's own prediction (delta = 0): row 0
+      when delta is zero, else one more zero row;
+    * ``human.companion_states``: the rows of ``human.companion_deltas``, for the
+      companion histories of the rollout (e.g. frames still owed an answer).
+    """
+    if not human.batched:
         return human.batch_rollout(batch)
-    if bool(batch[0].detach().any()):
-        states = human.batch_rollout(torch.cat((batch, torch.zeros_like(batch[:1]))))
-        human.reference_states = states[-1].detach().clone()
-        return states[:-1]
-    states = human.batch_rollout(batch)
-    human.reference_states = states[0].detach().clone()
-    return states
+    need_reference = human.reference_states is None
+    need_companions = human.companion_deltas is not None and human.companion_states is None \
+        and hasattr(human.rollout, 'rollout_with_companions')
+    if not (need_reference or need_companions):
+        return human.batch_rollout(batch)
+    rows, reference_row = batch, 0
+    if need_reference and bool(batch[0].detach().any()):
+        rows, reference_row = torch.cat((batch, torch.zeros_like(batch[:1]))), batch.shape[0]
+    if need_companions:
+        states, companions = human.rollout.rollout_with_companions(rows, human.companion_deltas)
+        human.companion_states = companions.detach().clone()
+    else:
+        states = human.batch_rollout(rows)
+    if need_reference:
+        human.reference_states = states[reference_row].detach().clone()
+    return states[:batch.shape[0]]
 
 
 def _carried_linearisation(problem: 'MotionProblem', layout: _Layout, prior: _Prior, z,

@@ -51,6 +51,10 @@ class HumanTask:
     ``reference_states`` (T, 66), if known, are ``rollout(0)`` (the network's
     own prediction): it saves the problem that rollout, and
     ``reference_key_points`` (T, 9, 3), if known, their key points.
+    ``companion_deltas`` (C', T, 66): rows for the companion histories of a
+    rollout that has them (:meth:`PreparedRollout.rollout_with_companions`);
+    the Gauss-Newton solver's first pass carries them and leaves their states in
+    ``companion_states`` (None until then, or if the solve never made that pass).
     """
 
     def __init__(self, rollout: Rollout, key_points_fn: KeyPointsFn, horizon: int,
@@ -78,6 +82,8 @@ class HumanTask:
         # Seconds one rollout takes, if the caller measured it: budgeted solves
         # skip a block they cannot finish.
         self.rollout_seconds: Optional[float] = None
+        self.companion_deltas: Optional[torch.Tensor] = None
+        self.companion_states: Optional[torch.Tensor] = None
 
     def batch_rollout(self, delta: torch.Tensor) -> torch.Tensor:
         """(B, T, 66) delta -> (B, T, 66) states: one batched call, or row by row."""

@@ -376,6 +376,63 @@ def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
     assert np.abs(alone - plain_alone).max() > 1e-4     # the δ is not zero
 
 
+def _late_pair(network, motion, optimise):
+    """Two predictors fed alike (one plain and one solved cycle when ``optimise``),
+    three frames on; the two frames before the newest are owed."""
+    pair = []
+    for _ in range(2):
+        online = OnlinePredictor(network, horizon=30, config=config(), optimise=optimise)
+        fill(online, motion, 40)
+        if optimise:
+            plain = online.step()
+            online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.2, 0.0, 0.1]), 'rWrist')
+            assert online.step().optimised
+        fill(online, motion, 3, start=40)
+        pair.append(online)
+    newest = pair[0].last_stamp()
+    return pair, [newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)]
+
+
+@pytest.mark.parametrize('optimise', [False, True])
+def test_late_frames_ride_in_the_cycle_passes(network, motion, optimise):
+    """step_with_late answers the owed frames as predict_many before step() would
+    (the newest solve's delta, and the plain network beside it), from the cycle's
+    own passes (their predict_time is the cycle's), and the cycle's own prediction
+    is step()'s."""
+    (a, b), late = _late_pair(network, motion, optimise)
+    expected = a.predict_many(late)
+    alone = a.step()
+    prediction, answers = b.step_with_late(None, late)
+    assert [p.last_stamp_ns for p in answers] == late
+    # float32 rounding of the larger batch, through a solve's iterations: 1e-3
+    np.testing.assert_allclose(prediction.states_urdf, alone.states_urdf, atol=1e-3)
+    assert prediction.optimised == alone.optimised == optimise
+    for got, want in zip(answers, expected):
+        assert got.reason == want.reason
+        assert got.predict_time == prediction.predict_time
+        np.testing.assert_allclose(got.states_urdf, want.states_urdf, atol=1e-5)
+        np.testing.assert_allclose(got.network_states_urdf, want.network_states_urdf, atol=1e-5)
+    if optimise:
+        assert answers[0].reason.startswith('the newest solve')
+        assert np.abs(answers[0].states_urdf - answers[0].network_states_urdf).max() > 1e-4
+    # nothing owed: the same as step()
+    assert b.step_with_late(None, [])[1] == []
+
+
+def test_late_frames_get_a_pass_of_their_own_when_the_solve_makes_none(network, motion):
+    """L-BFGS does not carry companion rows: the owed frames are answered as
+    predict_many answers them, in a pass of their own."""
+    (a, b), late = _late_pair(network, motion, True)
+    for online in (a, b):
+        online.config = online.config.with_solver(method='lbfgs')
+    expected = a.predict_many(late)
+    prediction, answers = b.step_with_late(None, late)
+    assert prediction.optimised
+    for got, want in zip(answers, expected):
+        np.testing.assert_allclose(got.states_urdf, want.states_urdf, atol=1e-5)
+        assert got.predict_time != prediction.predict_time
+
+
 def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, motion):
     """Carried goal rows are refreshed by a linearisation every carried_cycles
     cycles; prepare(), run after a cycle is out, refreshes them beforehand, so

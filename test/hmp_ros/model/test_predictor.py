@@ -108,3 +108,25 @@ def test_companions_ride_in_the_same_pass(predictor, make_windows):
     assert torch.allclose(others, predictor.predict(history[1:], 20), atol=1e-10)
     delta = torch.randn(2, 20, 66, dtype=torch.float64) * 1e-3
     assert torch.allclose(rollout(delta), alone(delta), atol=1e-10)
+
+
+def test_companion_rows_ride_in_a_delta_pass(predictor, make_windows):
+    """rollout_with_companions gives the main rows of rollout(delta) and each
+    companion row as a rollout of its own history with its delta; the gradient
+    reaches the main delta only."""
+    history = make_windows(3, 40)
+    rollout = PreparedRollout(predictor, history[0], companions=history[1:])
+    delta = (torch.randn(2, 20, 66, dtype=torch.float64) * 1e-3).requires_grad_(True)
+    others = torch.randn(4, 20, 66, dtype=torch.float64) * 1e-3    # two per companion
+    own, rows = rollout.rollout_with_companions(delta, others)
+    assert own.shape == (2, 20, 66) and rows.shape == (4, 20, 66)
+    assert torch.allclose(own, rollout(delta), atol=1e-10)
+    for i in range(4):
+        alone = predictor.prepare(history[1 + i % 2])(others[i])
+        assert torch.allclose(rows[i], alone, atol=1e-10)
+    own[:, -1, 0].sum().backward()
+    assert delta.grad is not None and float(delta.grad.abs().sum()) > 0
+    with pytest.raises(ValueError, match='multiple'):
+        rollout.rollout_with_companions(delta, others[:3])
+    with pytest.raises(ValueError, match='multiple'):
+        predictor.prepare(history[0]).rollout_with_companions(delta, others)
