@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Online goal cycles of three solver set-ups, side by side on the same clips.
+"""Online goal cycles of four solver set-ups, side by side on the same clips.
 
     .venv/bin/python benchmarks/goal_cycles_side_by_side.py --clips 12 --out docs/results/bench/side_by_side
 
@@ -12,11 +12,16 @@ the end of the horizon, ``--budget`` seconds per solve):
   finds them due (no preparation phase);
 * ``prepared``: the shipped set-up, a preparation phase after each cycle
   (:meth:`OnlinePredictor.prepare`), timed apart from the cycle;
-* ``speculative``: ``prepared`` plus ``solver.speculative_step``.
+* ``speculative``: ``prepared`` plus ``solver.speculative_step``;
+* ``every_cycle``: an exact linearisation in every cycle (``carried_cycles``
+  0), what the carried rows stand in for.
 
 Prints and writes (``--out``) per set-up: cycle p50 / p95, the share of
 cycles that linearised inside the cycle, the published goal error, the
-compute of a frame with its preparation.
+compute of a frame with its preparation, and with ``--reference-every N``
+the median ``cost_ratio`` of every N-th cycle (the cycle's final cost over
+L-BFGS run to convergence on the same problem from a cold start, as in
+``hmp bench``; one reference per problem, shared by the set-ups).
 """
 
 from __future__ import annotations
@@ -38,7 +43,20 @@ from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
 
-SETUPS = ('no_preparation', 'prepared', 'speculative')
+SETUPS = ('no_preparation', 'prepared', 'speculative', 'every_cycle')
+
+
+def cost_ratios(predictor, runs, reference, known: dict) -> list:
+    """Each kept problem's online final cost over its L-BFGS reference's."""
+    ratios = []
+    for run in runs:
+        for problem in run.problems:
+            key = (problem.clip, problem.frame)
+            if key not in known:
+                known[key] = cycles.solve_goal_reference(predictor, problem, reference)['cost']
+            if known[key] > 0:
+                ratios.append(problem.gn_cost / known[key])
+    return ratios
 
 
 def summary(runs) -> dict:
@@ -63,6 +81,8 @@ def main(argv=None) -> int:
     parser.add_argument('--clips', type=int, default=12, help='reaching clips (12)')
     parser.add_argument('--cycles', type=int, default=30, help='cycles per clip (30)')
     parser.add_argument('--budget', type=float, default=0.025, help='s per solve (0.025)')
+    parser.add_argument('--reference-every', type=int, default=0, metavar='N',
+                        help='cost_ratio of every N-th cycle against L-BFGS (0: off)')
     parser.add_argument('--out', type=Path, default=None)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -72,35 +92,48 @@ def main(argv=None) -> int:
         parser.error(f'{args.data}: no reaching windows in the test split')
     base = OptimizationConfig.default().with_solver(wall_time=args.budget)
     configs = {'no_preparation': (base, False), 'prepared': (base, True),
-               'speculative': (base.with_solver(speculative_step=True), True)}
+               'speculative': (base.with_solver(speculative_step=True), True),
+               'every_cycle': (base.with_solver(carried_cycles=0), False)}
     cycles.goal_cycles(predictor, clips[:1], base, 5, 30)            # untimed warm-up
     runs = {name: [] for name in SETUPS}
     for n, clip in enumerate(clips):
         for name in SETUPS:
             config, prepare = configs[name]
             runs[name].append(cycles.goal_cycles(predictor, [clip], config, args.cycles, 30,
-                                                 prepare=prepare))
+                                                 args.reference_every, prepare=prepare))
         print(f'[side by side] clip {n + 1}/{len(clips)}', file=sys.stderr, flush=True)
     result = {name: summary(r) for name, r in runs.items()}
+    if args.reference_every:
+        # After every timed cycle, so that the references do not disturb them.
+        reference, known = cycles.reference_config(OptimizationConfig.default()), {}
+        for name, r in runs.items():
+            ratios = cost_ratios(predictor, r, reference, known)
+            result[name]['cost_ratio_median'] = float(np.median(ratios)) if ratios else None
+            result[name]['cost_ratios'] = len(ratios)
+            print(f'[side by side] {name}: {len(ratios)} references', file=sys.stderr, flush=True)
     lines = ['| set-up | cycles | cycle p50 / p95 [ms] | linearising in the cycle | '
-             'goal error median / p90 [mm] | preparations | compute per frame mean / p95 [ms] |',
-             '|---|---|---|---|---|---|---|']
+             'goal error median / p90 [mm] | preparations | compute per frame mean / p95 [ms] '
+             '| cost_ratio median |',
+             '|---|---|---|---|---|---|---|---|']
     for name, f in result.items():
+        ratio = f.get('cost_ratio_median')
         lines.append(f"| {name} | {f['cycles']} | {f['cycle_p50_ms']:.1f} / {f['cycle_p95_ms']:.1f} "
                      f"| {f['linearising_share']:.1%} | {f['goal_error_median_mm']:.1f} / "
                      f"{f['goal_error_p90_mm']:.1f} | {f['preparations']} | "
-                     f"{f['compute_per_frame_mean_ms']:.1f} / {f['compute_per_frame_p95_ms']:.1f} |")
+                     f"{f['compute_per_frame_mean_ms']:.1f} / {f['compute_per_frame_p95_ms']:.1f} "
+                     f"| {'-' if ratio is None else f'{ratio:.2f}'} |")
     text = '\n'.join(lines)
     print(text)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / 'side_by_side.json').write_text(json.dumps(
-            {'clips': len(clips), 'budget_s': args.budget, 'setups': result}, indent=1))
+            {'clips': len(clips), 'budget_s': args.budget, 'reference_every': args.reference_every,
+             'setups': result}, indent=1))
         (args.out / 'README.md').write_text(
             '# Goal cycles side by side\n\n`benchmarks/goal_cycles_side_by_side.py --clips '
-            f'{args.clips} --cycles {args.cycles} --budget {args.budget:g}`: each clip through '
-            'each set-up in turn, one torch thread, nothing else of the project running.\n\n'
-            + text + '\n')
+            f'{args.clips} --cycles {args.cycles} --budget {args.budget:g} --reference-every '
+            f'{args.reference_every}`: each clip through each set-up in turn, one torch thread, '
+            'nothing else of the project running.\n\n' + text + '\n')
     return 0
 
 

@@ -83,6 +83,7 @@ from msg_adapters.time import ns_to_stamp_fields
 from msg_adapters.trajectory import arrays_to_joint_trajectory
 
 from .entry import run_node
+from .priority import current_nice, set_process_nice
 
 GOAL_TOPIC = '/human/goal'
 OBSTACLES_TOPIC = '/scene/obstacles'
@@ -107,6 +108,9 @@ KEY_POINTS_NS = 'hmp_predicted_key_points'
 LOG_THROTTLE_S = 5.0
 # Share of a prediction cycle the solver may use when the config sets no wall time.
 SOLVE_SHARE = 0.5
+# Niceness of the node's threads (hmp_ros_nodes/priority.py): about three times
+# the CPU share of a background process at 0, still below real-time threads.
+DEFAULT_NICE = -5
 # s: what a preparation phase (one batched forward and backward pass) is assumed to
 # take until one has been measured.
 PREPARATION_ESTIMATE_S = 0.03
@@ -237,8 +241,17 @@ class PredictorNode(Node):
             description='Torch intra-op threads (1: steady cycle times beside other processes).',
             integer_range=[IntegerRange(from_value=1, to_value=64, step=1)],
             read_only=True))
+        self._declare('nice', DEFAULT_NICE, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER,
+            description='Niceness set for all the node\'s threads at start-up (needs root or '
+                        'CAP_SYS_NICE below 0; kept at 0 otherwise, and a niceness the process '
+                        'was started at is kept): background processes then yield the CPU to '
+                        'the prediction cycle. 0 leaves it alone.',
+            integer_range=[IntegerRange(from_value=-20, to_value=19, step=1)],
+            read_only=True))
 
         param = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.get_logger().info(f'CPU priority: {set_process_nice(int(param("nice")))}')
         model_path = param('model_path')
         if not model_path:
             raise PredictorNodeError('no model: no checkpoint is shipped yet; set '
@@ -801,6 +814,7 @@ class PredictorNode(Node):
             'started_ns': self.started_ns,
             'uptime_s': f'{(now_ns - self.started_ns) / 1e9:.1f}',
             'cycles': self.cycles,
+            'nice': current_nice(),
             'cycle_overruns': self.cycle_overruns,
             'solver_preparations': self.preparations,
             'solver_preparations_skipped': self.preparations_skipped,

@@ -82,6 +82,7 @@ def _predictor_parameters(context):
         'odom_timeout': float,
         'solver': str,
         'threads': int,
+        'nice': int,
         'plan': bool,
     })
 
@@ -156,6 +157,9 @@ def generate_launch_description():
                                           'empty: the node default'),
         DeclareLaunchArgument('threads', default_value='1',
                               description='torch threads of the node'),
+        DeclareLaunchArgument('nice', default_value='-5',
+                              description="niceness of the node's threads (below 0 needs root "
+                                          'or CAP_SYS_NICE); 0: leave it alone'),
         DeclareLaunchArgument('plan', default_value='true',
                               description='plan the robot (false: predict the human only)'),
         # topics
