@@ -11,7 +11,13 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def run(code: str, preexec=None) -> str:
+def started_at(nice: int):
+    """A child's start at ``nice``: absolute, whatever this process runs at (a node
+    made in this test process sets its niceness too, and children inherit it)."""
+    return lambda: os.setpriority(os.PRIO_PROCESS, 0, nice)
+
+
+def run(code: str, preexec=started_at(0)) -> str:
     out = subprocess.run([sys.executable, '-c', textwrap.dedent(code)], cwd=ROOT, check=True,
                          capture_output=True, text=True, preexec_fn=preexec, timeout=60)
     return out.stdout.strip()
@@ -40,7 +46,7 @@ def test_a_niceness_the_process_was_started_at_is_kept():
     out = run('''
         from hmp_ros_nodes.priority import current_nice, set_process_nice
         print(set_process_nice(-5), '|', current_nice())
-    ''', preexec=lambda: os.nice(7))
+    ''', preexec=started_at(7))
     message, nice = (part.strip() for part in out.split('|'))
     assert message == 'niceness 7 kept (the process was started at it)' and nice == '7'
 
@@ -58,7 +64,7 @@ def test_without_privilege_the_refusal_is_reported_not_raised():
             pytest.skip('root without setpriv: cannot drop CAP_SYS_NICE')
         command = [setpriv, '--bounding-set=-sys_nice', '--inh-caps=-sys_nice'] + command
     out = subprocess.run(command, cwd=ROOT, check=True, capture_output=True, text=True,
-                         timeout=60).stdout.strip()
+                         preexec_fn=started_at(0), timeout=60).stdout.strip()
     message, nice = (part.strip() for part in out.split('|'))
     assert 'refused' in message and 'CAP_SYS_NICE' in message and nice == '0'
 
