@@ -714,6 +714,11 @@ class OnlinePredictor:
         """Whether a late answer for ``end`` carries the newest solve's delta."""
         return self._late_delta(person, int(end), self.horizon) is not None
 
+    def late_deltas(self, ends: Sequence[Tuple[str, int]]) -> List[Optional[np.ndarray]]:
+        """The delta (horizon, 66) each late answer for (person, end stamp) carries,
+        or None (the plain network), as :meth:`predict_many` would use now."""
+        return [self._late_delta(person, int(end), self.horizon) for person, end in ends]
+
     def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
         ends, histories = self.histories_at(wanted)
         if not ends:

@@ -44,6 +44,7 @@ from .optim.gauss_newton import ROBOT_BLOCK_SHARE
 from .optim.problem import HumanTask, MotionProblem, RobotTask
 from .optim.solver import WarmStart
 from .robot.model import RobotModel
+from .skeleton import STATE_DIM
 
 DEFAULT_PLAN_HORIZON = 60      # frames at the model rate (2 s at 30 Hz)
 DEFAULT_STATE_TIMEOUT = 0.5    # s: older robot states are not planned from
@@ -239,20 +240,31 @@ class JointPlanner:
         dtype = predictor.dtype
         start = time.perf_counter()
         late: List[Prediction] = []
-        if any(online.owes_delta(self.person, s) for s in late_stamps):
-            # They carry the newest solve's delta: a pass of their own (with and without it).
-            late = online.predict_many(late_stamps, self.person, now_ns)
-            ends, late_histories = [], None
-        else:
-            ends, late_histories = online.histories_at([(self.person, int(s))
-                                                        for s in late_stamps])
+        ends, late_histories = online.histories_at([(self.person, int(s)) for s in late_stamps])
+        deltas = online.late_deltas(ends)
         rollout = PreparedRollout(predictor, history, companions=late_histories)
-        network, late_states = rollout.predict_with_companions(max(self.horizon, online.horizon))
+        length = max(self.horizon, online.horizon)
+        late_network = None
+        if any(d is not None for d in deltas):
+            # They carry the newest solve's delta: their rows with it and without it,
+            # beside the person's own (zero) row, in the same decoder pass. The
+            # delta is zero past their horizon, which it cannot reach back into.
+            rows = torch.zeros(len(ends), length, STATE_DIM, dtype=torch.float64)
+            for i, d in enumerate(deltas):
+                if d is not None:
+                    rows[i, :d.shape[0]] = torch.as_tensor(d)
+            with torch.no_grad():
+                own, both = rollout.rollout_with_companions(
+                    torch.zeros(1, length, STATE_DIM), torch.cat((rows, torch.zeros_like(rows))))
+            network = own[0]
+            late_states, late_network = both[:len(ends)], both[len(ends):, :online.horizon]
+        else:
+            network, late_states = rollout.predict_with_companions(length)
         network = network[:self.horizon].detach()
         predict_time = time.perf_counter() - start
         if ends:
-            late = online.batch_predictions(ends, late_states[:, :online.horizon], None,
-                                            [None] * len(ends), predict_time, now_ns)
+            late = online.batch_predictions(ends, late_states[:, :online.horizon], late_network,
+                                            deltas, predict_time, now_ns)
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
             return human.torch_key_points(states, 'expmap')

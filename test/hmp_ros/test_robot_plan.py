@@ -16,6 +16,7 @@ from hmp_ros.robot.model import RobotModel
 from hmp_ros.robot_plan import JointPlanner, PlannerNotReady
 from hmp_ros.sample_bags import shipped_walking_bags
 from hmp_ros.scene import Scene, Sphere
+from hmp_ros.skeleton import KEY_POINT_INDEX
 
 torch.set_num_threads(1)
 MODEL = config_path('optimization.yaml').parents[1] / 'models' / 'hmp_default.safetensors'
@@ -208,3 +209,34 @@ def test_late_frames_share_the_plans_network_pass(recording):
         np.testing.assert_array_equal(a.stamps_ns, b.stamps_ns)
         np.testing.assert_allclose(a.states_urdf, b.states_urdf, atol=1e-5)
         np.testing.assert_allclose(a.key_points, b.key_points, atol=1e-5)
+
+
+def test_late_frames_that_carry_a_delta_share_the_plans_pass(recording):
+    """With the person optimised toward a goal, late frames carry the newest
+    solve's delta; a plan tick answers them in its own decoder pass, as
+    predict_many would (with the delta, and the plain network beside it)."""
+    human = HumanModel.from_urdf_string(recording.urdf)
+    online = OnlinePredictor.from_checkpoint(MODEL, human=human, optimise=True)
+    robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
+    planner = JointPlanner(online, robot, horizon=60)
+    feed(planner, recording, 40)
+    plain = online.step()
+    online.set_goal(plain.key_points[-1, KEY_POINT_INDEX['rWrist']] + np.array([0.2, 0.0, 0.1]))
+    assert online.step().optimised
+    for stamp, state in zip(recording.stamps_ns[40:46], recording.states[40:46]):
+        online.add(int(stamp), state)
+    now = int(recording.stamps_ns[45])
+    planner.set_goal([3.0, 1.0])
+    planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
+    late = online.late_stamps(online.last_stamp() - 4 * round(1e9 / 30), round(1e9 / 30))
+    assert len(late) == 3 and all(online.owes_delta('default', s) for s in late)
+    expected = online.predict_many(late)           # before the plan's solve moves the warm start
+    handed = []
+    planner.plan(now, on_human=lambda human, late: handed.append(late), late_stamps=late)
+    got = handed[0]
+    assert [p.last_stamp_ns for p in got] == late
+    for a, b in zip(got, expected):
+        assert a.reason == b.reason and a.reason.startswith('the newest solve')
+        np.testing.assert_allclose(a.states_urdf, b.states_urdf, atol=1e-5)
+        np.testing.assert_allclose(a.network_states_urdf, b.network_states_urdf, atol=1e-5)
+        assert np.abs(a.states_urdf - a.network_states_urdf).max() > 1e-4
