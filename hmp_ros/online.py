@@ -719,33 +719,46 @@ class OnlinePredictor:
         or None (the plain network), as :meth:`predict_many` would use now."""
         return [self._late_delta(person, int(end), self.horizon) for person, end in ends]
 
+    def late_rows(self, deltas: Sequence[Optional[np.ndarray]],
+                  length: Optional[int] = None) -> torch.Tensor:
+        """The decoder rows (C', length, 66) of late answers with these deltas: each
+        one's delta (zero for None, and zero past its horizon, which it cannot
+        reach back into) and, if any has one, a zero row for each (the plain
+        network beside it) in one pass of twice the batch: a step is bound by
+        streaming the weights, so that costs about one pass, not two. What
+        :meth:`late_answers` reads back."""
+        length = self.horizon if length is None else int(length)
+        rows = torch.zeros(len(deltas), length, STATE_DIM, dtype=torch.float64)
+        for i, d in enumerate(deltas):
+            if d is not None:
+                rows[i, :d.shape[0]] = torch.as_tensor(d)
+        return rows if all(d is None for d in deltas) else torch.cat((rows, torch.zeros_like(rows)))
+
+    def late_answers(self, ends: Sequence[Tuple[str, int]], deltas, states: torch.Tensor,
+                     predict_time: float, now_ns: Optional[int]) -> List[Prediction]:
+        """Predictions of late answers from the states of their :meth:`late_rows`
+        (with delta, then, if any has one, without), cut to the horizon."""
+        count = len(ends)
+        states = states[:, :self.horizon]
+        network = states[count:2 * count] if states.shape[0] >= 2 * count else None
+        return self.batch_predictions(ends, states[:count], network, deltas, predict_time, now_ns)
+
     def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
         ends, histories = self.histories_at(wanted)
         if not ends:
             return []
-        deltas = [self._late_delta(person, end, self.horizon) for person, end in ends]
-        return self._batch_pass(ends, histories, deltas, now_ns)
+        return self._batch_pass(ends, histories, self.late_deltas(ends), now_ns)
 
     def _batch_pass(self, ends, histories: np.ndarray, deltas, now_ns: Optional[int]
                     ) -> List[Prediction]:
         """One batched pass for (person, end stamp) pairs, their histories and deltas."""
-        horizon = self.horizon
         start = time.perf_counter()
-        network = None
-        if any(d is not None for d in deltas):
-            # With and without δ in one pass of twice the batch: a step is bound by
-            # streaming the weights, so this costs about one pass, not two.
-            delta = torch.as_tensor(np.stack([np.zeros((horizon, STATE_DIM)) if d is None else d
-                                              for d in deltas]))
-            with torch.no_grad():
-                both = self.predictor.predict(np.concatenate((histories, histories)), horizon,
-                                              torch.cat((delta, torch.zeros_like(delta))))
-            both = both.detach().cpu().to(torch.float64)
-            future, network = both[:len(ends)], both[len(ends):]
-        else:
-            future = self.predictor.predict(histories, horizon).detach().cpu().to(torch.float64)
+        rows = self.late_rows(deltas)
+        with torch.no_grad():
+            states = self.predictor.predict(
+                np.concatenate([histories] * (rows.shape[0] // len(ends))), self.horizon, rows)
         predict_time = time.perf_counter() - start
-        return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
+        return self.late_answers(ends, deltas, states, predict_time, now_ns)
 
     def batch_predictions(self, ends: Sequence[Tuple[str, int]], future: torch.Tensor,
                           network: Optional[torch.Tensor], deltas: Sequence[Optional[np.ndarray]],
@@ -826,7 +839,8 @@ class OnlinePredictor:
         history = state_layout.urdf_to_expmap(history_urdf, time_axis=0)
         late_ends, late_histories = self.histories_at([(person, int(s)) for s in late_stamps])
         # Read before this cycle's solve replaces the warm start, as predict_many would.
-        late_deltas = [self._late_delta(p, end, horizon) for p, end in late_ends]
+        late_deltas = self.late_deltas(late_ends)
+        late_rows = self.late_rows(late_deltas) if late_ends else None
 
         start = time.perf_counter()
         rollout = self.predictor.prepare(history) if late_histories is None else \
@@ -834,20 +848,16 @@ class OnlinePredictor:
         solving = self.optimise and (goal is not None or scene is not None)
         network = late_states = None
         if not solving:
-            if late_ends and all(d is None for d in late_deltas):
-                network, late_states = rollout.predict_with_companions(horizon)
-                network, late_states = network.detach(), late_states.detach()
+            if late_rows is not None:
+                # The person's own row (delta zero) beside the late frames' rows.
+                with torch.no_grad():
+                    own, late_states = rollout.rollout_with_companions(
+                        torch.zeros(1, horizon, STATE_DIM), late_rows)
+                network = own[0]
             else:
-                network = rollout.predict(horizon).detach()
-            network = network.cpu().to(torch.float64)
+                network = rollout.predict(horizon)
+            network = network.detach().cpu().to(torch.float64)
         predict_time = time.perf_counter() - start
-        companions = None
-        if solving and late_ends:
-            # Each late frame's rows: with its delta, and (if any has one) without it.
-            delta = torch.as_tensor(np.stack([np.zeros((horizon, STATE_DIM)) if d is None else d
-                                              for d in late_deltas]))
-            companions = delta if all(d is None for d in late_deltas) else \
-                torch.cat((delta, torch.zeros_like(delta)))
 
         optimised = fell_back = warm_started = False
         warm_shift = 0
@@ -863,7 +873,7 @@ class OnlinePredictor:
             # pass (one row more), not from a rollout of its own: solve_time holds it.
             start = time.perf_counter()
             states, result, warm_started, network, late_states = self._solve(
-                track, rollout, history, newest, horizon, scene, goal, goal_index, companions)
+                track, rollout, history, newest, horizon, scene, goal, goal_index, late_rows)
             warm_shift = track.warm.shift if warm_started else 0
             solve_time = time.perf_counter() - start
             summary = result.summary()
@@ -902,16 +912,12 @@ class OnlinePredictor:
                       states: Optional[torch.Tensor], predict_time: float,
                       now_ns: Optional[int]) -> List[Prediction]:
         """The answers of :meth:`step_with_late`'s late frames from the rows its
-        passes carried (``states``: with delta, then, if any has one, without),
-        or from a pass of their own (the same deltas) when none did."""
+        passes carried, or from a pass of their own (the same deltas) when none did."""
         if not ends:
             return []
         if states is None:
             return self._batch_pass(ends, histories, deltas, now_ns)
-        count = len(ends)
-        future = states[:count]
-        network = states[count:2 * count] if states.shape[0] >= 2 * count else None
-        return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
+        return self.late_answers(ends, deltas, states, predict_time, now_ns)
 
     def preparation_due(self, person: str = DEFAULT_PERSON) -> bool:
         """Whether the next cycle of ``person`` would linearise for want of fresh

@@ -244,27 +244,19 @@ class JointPlanner:
         deltas = online.late_deltas(ends)
         rollout = PreparedRollout(predictor, history, companions=late_histories)
         length = max(self.horizon, online.horizon)
-        late_network = None
-        if any(d is not None for d in deltas):
-            # They carry the newest solve's delta: their rows with it and without it,
-            # beside the person's own (zero) row, in the same decoder pass. The
-            # delta is zero past their horizon, which it cannot reach back into.
-            rows = torch.zeros(len(ends), length, STATE_DIM, dtype=torch.float64)
-            for i, d in enumerate(deltas):
-                if d is not None:
-                    rows[i, :d.shape[0]] = torch.as_tensor(d)
+        if ends:
+            # Their rows (with the newest solve's delta where they carry one, and
+            # without) beside the person's own zero row, in the same decoder pass.
             with torch.no_grad():
-                own, both = rollout.rollout_with_companions(
-                    torch.zeros(1, length, STATE_DIM), torch.cat((rows, torch.zeros_like(rows))))
+                own, late_states = rollout.rollout_with_companions(
+                    torch.zeros(1, length, STATE_DIM), online.late_rows(deltas, length))
             network = own[0]
-            late_states, late_network = both[:len(ends)], both[len(ends):, :online.horizon]
         else:
-            network, late_states = rollout.predict_with_companions(length)
+            network = rollout.predict(length)
         network = network[:self.horizon].detach()
         predict_time = time.perf_counter() - start
         if ends:
-            late = online.batch_predictions(ends, late_states[:, :online.horizon], late_network,
-                                            deltas, predict_time, now_ns)
+            late = online.late_answers(ends, deltas, late_states, predict_time, now_ns)
 
         def key_points_fn(states: torch.Tensor) -> torch.Tensor:
             return human.torch_key_points(states, 'expmap')

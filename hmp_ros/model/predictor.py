@@ -170,7 +170,7 @@ class PreparedRollout:
         if companions is not None:
             # Other histories (e.g. earlier frames still owed a prediction) ride in
             # the same encoder pass, and later in the same decoder pass
-            # (predict_with_companions): a step is bound by streaming the weights.
+            # (rollout_with_companions): a step is bound by streaming the weights.
             others, k_others, _ = predictor._prepare(companions)
             tensor, k = torch.cat((tensor, others)), torch.cat((k, k_others))
         with torch.inference_mode():
@@ -233,12 +233,3 @@ class PreparedRollout:
                                             torch.cat((delta, others)))
         out = apply_branch(out, branch[rows])
         return out[:delta.shape[0]], out[delta.shape[0]:]
-
-    def predict_with_companions(self, horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
-        """((horizon, 66), (C, horizon, 66)): the network's own prediction of this
-        person and of each companion history, in one decoder pass."""
-        last_state, first_velocity, hidden, branch = self._all
-        with torch.inference_mode():
-            out = self.predictor.decoder.decode(last_state, first_velocity, hidden, int(horizon))
-        out = apply_branch(out, branch).clone()
-        return out[0], out[1:]

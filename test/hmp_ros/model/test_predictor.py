@@ -102,7 +102,9 @@ def test_companions_ride_in_the_same_pass(predictor, make_windows):
     alone = predictor.prepare(history[0])
     rollout = PreparedRollout(predictor, history[0], companions=history[1:])
     assert rollout.companions == 2 and alone.companions == 0
-    own, others = rollout.predict_with_companions(20)
+    with torch.no_grad():
+        own, others = rollout.rollout_with_companions(torch.zeros(1, 20, 66), torch.zeros(2, 20, 66))
+    own = own[0]
     assert others.shape == (2, 20, 66)
     assert torch.allclose(own, alone.predict(20), atol=1e-10)
     assert torch.allclose(others, predictor.predict(history[1:], 20), atol=1e-10)
