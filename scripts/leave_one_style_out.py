@@ -13,6 +13,12 @@ Every fold's result is written as it comes to ``<results>/<config>/<style>.json`
 and the summary table to ``<results>/README.md``; a fold already there is
 skipped, and an interrupted fold resumes from its ``.last`` checkpoint, so the
 whole study can run across sessions.
+
+``--reaching N`` also runs the reaching experiment (Table I) with the fold's
+last checkpoint on up to N of the held-out style's raise-up windows
+(``<results>/<config>/<style>.reaching.json``): the goal-informed body error
+at 1 s against the network's, on people of a style the network never saw.
+Folds trained already get it on the next run.
 """
 
 from __future__ import annotations
@@ -68,30 +74,67 @@ def score_fold(args, style: str, checkpoint: Path) -> dict:
     return result
 
 
+def reach_fold(args, style: str, checkpoint: Path, plots: Path) -> dict:
+    """The reaching experiment on the held-out style's training-split raise-up clips."""
+    from hmp_ros.evaluation import experiments
+
+    motions = [m for m in dataset.load_motions([args.data], split='train', progress=False)
+               if dataset.style_of(m.name) == style and not m.is_test
+               and dataset.content_of(m.name).startswith('raise-up')]
+    staged = argparse.Namespace(out=plots, max_windows=args.reaching,
+                                config=None)
+    result = experiments.run('reaching', motions, checkpoint, staged)
+    result['style'] = style
+    result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
+                               else checkpoint)
+    return result
+
+
+def _write_json(target: Path, result: dict) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix('.tmp')
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(target)
+
+
+def _reaching_cell(path: Path) -> str:
+    """'goal-informed / network body error at 1 s (windows)', or '' without a run."""
+    if not path.exists():
+        return ''
+    m = json.loads(path.read_text())['methods']
+    return (f"{m['optimized_goal']['body'][-1] / m['network']['body'][-1]:.2f} "
+            f"({json.loads(path.read_text())['n_windows']})")
+
+
 def summary(results_dir: Path) -> str:
     lines = ['# Leave-one-style-out validation', '',
              'Written by `scripts/leave_one_style_out.py`. Each row: a network trained '
              'without that style for the same number of steps, scored (last checkpoint) on the '
-             "style's training-split clips. Body error (sum over the 9 key points, metres).", '']
+             "style's training-split clips. Body error (sum over the 9 key points, metres). "
+             "Reaching: the goal-informed body error at 1 s over the network's on the style's "
+             'raise-up windows (`--reaching`; their number in brackets).', '']
     for config_dir in sorted(p for p in results_dir.iterdir() if p.is_dir()):
-        folds = [json.loads(p.read_text()) for p in sorted(config_dir.glob('*.json'))]
+        paths = sorted(p for p in config_dir.glob('*.json') if not p.name.endswith('.reaching.json'))
+        folds = [json.loads(p.read_text()) for p in paths]
         if not folds:
             continue
         meta = folds[0].get('fold', {})
         lines += [f'## `{config_dir.name}` (augmentation: {meta.get("augment")}, '
                   f'{meta.get("steps")} steps)', '',
                   '| held-out style | windows | net / zero vel. at 1 s | net / const. vel. at 1 s '
-                  '| below const. vel. at every horizon | first frame: net / const. vel. |',
-                  '|---|---|---|---|---|---|']
+                  '| below const. vel. at every horizon | first frame: net / const. vel. '
+                  '| reaching: goal / net at 1 s |',
+                  '|---|---|---|---|---|---|---|']
         ratios = []
-        for fold in folds:
+        for path, fold in zip(paths, folds):
             m = fold['methods']
             net, zv, cv = (m[k]['body'] for k in ('network', 'zero_velocity', 'constant_velocity'))
             ratios.append(net[-1] / zv[-1])
             below = all(n < c for n, c in zip(net, cv))
             lines.append(f'| {fold["style"]} | {fold["n_windows"]} | {net[-1] / zv[-1]:.3f} | '
                          f'{net[-1] / cv[-1]:.3f} | {"yes" if below else "no"} | '
-                         f'{net[0] / cv[0]:.2f} |')
+                         f'{net[0] / cv[0]:.2f} | '
+                         f'{_reaching_cell(path.with_suffix(".reaching.json"))} |')
         lines += ['', f'Mean network / zero velocity at 1 s over {len(ratios)} folds: '
                   f'**{sum(ratios) / len(ratios):.3f}**', '']
     return '\n'.join(lines) + '\n'
@@ -106,6 +149,9 @@ def main() -> int:
     parser.add_argument('--style', action='append', default=[], help='only these styles')
     parser.add_argument('--steps', type=int, default=400, help='training steps per fold (400)')
     parser.add_argument('--threads', type=int, default=1, help='torch threads per fold (1)')
+    parser.add_argument('--reaching', type=int, default=0, metavar='N',
+                        help="also score reaching on up to N of the held-out style's raise-up "
+                             'windows (0: no reaching)')
     parser.add_argument('--runs', type=Path, default=ROOT / 'runs/loso')
     parser.add_argument('--results', type=Path, default=ROOT / 'docs/results/loso')
     args = parser.parse_args()
@@ -119,25 +165,29 @@ def main() -> int:
     for style in styles:          # style-major: each style's configurations side by side
         for name, augment in configs:
             target = args.results / name / f'{style}.json'
+            out = args.runs / name / f'{style}.safetensors'
             if target.exists() and json.loads(target.read_text())['fold']['steps'] == args.steps:
                 print(f'[{name}/{style}] done already: {target}', flush=True)
-                continue
-            out = args.runs / name / f'{style}.safetensors'
-            out.parent.mkdir(parents=True, exist_ok=True)
-            started = time.monotonic()
-            train_fold(args, name, augment, style, out)
-            result = score_fold(args, style, last_checkpoint_path(out))
-            result['fold'] = {'config': name, 'augment': augment, 'steps': args.steps,
-                              'threads': args.threads,
-                              'wall_s': round(time.monotonic() - started, 1)}
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_suffix('.tmp')
-            tmp.write_text(json.dumps(result, indent=1))
-            tmp.replace(target)
+            else:
+                out.parent.mkdir(parents=True, exist_ok=True)
+                started = time.monotonic()
+                train_fold(args, name, augment, style, out)
+                result = score_fold(args, style, last_checkpoint_path(out))
+                result['fold'] = {'config': name, 'augment': augment, 'steps': args.steps,
+                                  'threads': args.threads,
+                                  'wall_s': round(time.monotonic() - started, 1)}
+                _write_json(target, result)
+                net = result['methods']['network']['body'][-1]
+                zv = result['methods']['zero_velocity']['body'][-1]
+                print(f'[{name}/{style}] network / zero velocity at 1 s: {net / zv:.3f}',
+                      flush=True)
+            reaching_target = target.with_suffix('.reaching.json')
+            if args.reaching and not reaching_target.exists():
+                print(f'[{name}/{style}] reaching on up to {args.reaching} windows', flush=True)
+                result = reach_fold(args, style, last_checkpoint_path(out),
+                                    args.runs / name / f'{style}_reaching')
+                _write_json(reaching_target, result)
             (args.results / 'README.md').write_text(summary(args.results))
-            net = result['methods']['network']['body'][-1]
-            zv = result['methods']['zero_velocity']['body'][-1]
-            print(f'[{name}/{style}] network / zero velocity at 1 s: {net / zv:.3f}', flush=True)
     print((args.results / 'README.md').read_text())
     return 0
 
