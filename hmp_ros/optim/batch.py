@@ -20,10 +20,13 @@ import torch
 
 from hmp_ros.scene.primitives import Scene
 
+from hmp_ros.skeleton import KEY_POINT_INDEX
+
 from . import costs
 from .config import OptimizationConfig
 from .solver import Evaluation, solve
 
+PELVIS = KEY_POINT_INDEX['pelvis']
 BatchRollout = Callable[[torch.Tensor], torch.Tensor]      # (B, T, 66) -> (B, T, 66)
 BatchKeyPoints = Callable[[torch.Tensor], torch.Tensor]    # (B, T, 66) -> (B, T, 9, 3)
 
@@ -59,6 +62,11 @@ class BatchHumanProblem:
         self.goal_index = torch.as_tensor(np.asarray(goal_index, dtype=np.int64))
         if self.goal_index.shape != (self.batch,):
             raise ValueError(f'goal_index must have {self.batch} entries')
+        # c_c's channel weights of each window (B, 1, 66), or None when all are 1.
+        weights = [config.control_channel_weights(goal_on_base=int(i) == PELVIS)
+                   for i in self.goal_index]
+        self._control_weights = None if all(w is None for w in weights) else torch.stack(
+            [torch.ones(66, dtype=torch.float64) if w is None else w for w in weights])[:, None]
         self.start_points = None if start_points is None else torch.as_tensor(
             np.asarray(start_points, dtype=np.float64), dtype=dtype)
         self.scenes = list(scenes) if scenes is not None else None
@@ -72,7 +80,10 @@ class BatchHumanProblem:
         points = self.key_points_fn(states).to(self.dtype)
         rows = torch.arange(self.batch)
         final = points[rows, -1, self.goal_index][:, :self.goals.shape[1]]
-        cost = w.control * (delta * delta).sum(dim=(1, 2)) \
+        squares = delta * delta
+        if self._control_weights is not None:
+            squares = squares * self._control_weights.to(squares.dtype)
+        cost = w.control * squares.sum(dim=(1, 2)) \
             + w.goal * ((final - self.goals) ** 2).sum(dim=1)
         if self.scenes is not None and w.obstacle > 0:
             obstacle = []

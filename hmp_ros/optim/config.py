@@ -93,6 +93,19 @@ class OptimizationConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     warm_start_shift: int = 1           # steps the previous solution is shifted by
     delta_mode: str = 'acceleration'    # or 'velocity' (see DELTA_MODES)
+    base_position_control: float = 1000.0  # c_c's weight on delta's base-position channels
+                                           # for goals off the base, relative to the others
+                                           # (1: the paper's ||delta||^2)
+
+    def control_channel_weights(self, goal_on_base: bool = False) -> Optional['torch.Tensor']:
+        """(66,) relative weights of c_c per channel of delta, or None when all are 1
+        (always for a goal on the base, which the base has to carry there)."""
+        if self.base_position_control == 1.0 or goal_on_base:
+            return None
+        import torch
+        weights = torch.ones(66, dtype=torch.float64)
+        weights[:3] = self.base_position_control
+        return weights
 
     @classmethod
     def from_dict(cls, data: Optional[Mapping[str, Any]], source: str = 'optimization config'
@@ -230,4 +243,5 @@ def _check(cls, name, value, key):
         return value
     if name == 'warm_start_shift':
         return _number(value, key, nonnegative=True, integer=True)
-    return _number(value, key, positive=name == 'alpha', nonnegative=True)
+    return _number(value, key, positive=name in ('alpha', 'base_position_control'),
+                   nonnegative=True)

@@ -52,9 +52,13 @@ def arc_lengths(points: torch.Tensor, start: Optional[torch.Tensor] = None,
     return safe_norm(steps)
 
 
-def control_cost(delta: torch.Tensor) -> torch.Tensor:
-    """Low-level term c_c = ||delta||^2 (sum of squares over steps and dofs)."""
-    return (delta * delta).sum()
+def control_cost(delta: torch.Tensor, channel_weights: Optional[torch.Tensor] = None
+                 ) -> torch.Tensor:
+    """Low-level term c_c = ||delta||^2 (sum of squares over steps and dofs), each
+    channel of the last axis weighted by ``channel_weights`` (66,) if given."""
+    if channel_weights is None:
+        return (delta * delta).sum()
+    return (delta * delta * channel_weights.to(delta.dtype)).sum()
 
 
 def goal_cost(point: torch.Tensor, target) -> torch.Tensor:

@@ -106,6 +106,10 @@ class _Layout:
     def __init__(self, problem: 'MotionProblem', basis: Optional[torch.Tensor],
                  channels: Tuple[int, ...]):
         self.basis = basis
+        # delta = s * (B z) per channel with s = 1 / sqrt(c_c's channel weight), so
+        # that c_c is lambda_1 ||B z||^2 in z whatever the weights (the prior's form).
+        weights = problem.control_weights
+        self.scale = None if weights is None else weights[list(channels)].rsqrt()
         self.horizon = problem.horizon
         self.channels = tuple(channels)
         self.finite_differences = len(self.channels) < 66
@@ -121,6 +125,8 @@ class _Layout:
         """(..., K, C) -> (..., T, 66)."""
         inner = z if self.basis is None else torch.einsum('tk,...kc->...tc',
                                                           self.basis.to(z.dtype), z)
+        if self.scale is not None:
+            inner = inner * self.scale.to(z.dtype)
         if len(self.channels) == 66:
             return inner
         out = torch.zeros(inner.shape[:-1] + (66,), dtype=z.dtype)
@@ -129,6 +135,8 @@ class _Layout:
 
     def z_from_delta(self, delta: torch.Tensor) -> torch.Tensor:
         picked = delta[:, list(self.channels)]
+        if self.scale is not None:
+            picked = picked / self.scale.to(picked.dtype)
         if self.basis is None:
             return picked.clone()
         b = self.basis.to(torch.float64)
@@ -138,9 +146,19 @@ class _Layout:
     def z_rows(self, delta_rows: torch.Tensor) -> torch.Tensor:
         """(m, T, 66) rows in delta -> (m, K, C) rows in z (chain rule through B)."""
         picked = delta_rows[..., list(self.channels)]
+        if self.scale is not None:
+            picked = picked * self.scale.to(picked.dtype)
         if self.basis is None:
             return picked
         return torch.einsum('tk,mtc->mkc', self.basis.to(delta_rows.dtype), picked)
+
+    def largest_delta(self, dz: torch.Tensor) -> float:
+        """The largest entry of delta's change for a change ``dz`` of z (flat): knots
+        bound their interpolation, so the knots' values, in delta's units."""
+        dz = dz.reshape(-1, len(self.channels))
+        if self.scale is not None:
+            dz = dz * self.scale.to(dz.dtype)
+        return float(dz.abs().max())
 
     def flat(self, z: Optional[torch.Tensor], x: Optional[torch.Tensor]) -> torch.Tensor:
         parts = []
@@ -235,7 +253,7 @@ def _step(prior: _Prior, lin: _Linearisation, mu: float,
     if lay.nz:
         # delta is a velocity correction (m or rad per frame): a step beyond
         # MAX_DELTA_STEP is far outside where the linearised network holds.
-        biggest = float(d[:lay.nz].abs().max())
+        biggest = lay.largest_delta(d[:lay.nz])
         if biggest > MAX_DELTA_STEP:
             d = d * (MAX_DELTA_STEP / biggest)
     if max_robot_step is None:

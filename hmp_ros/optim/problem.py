@@ -161,6 +161,8 @@ class MotionProblem:
         self.horizon = human.horizon if human is not None else None
         w = config.weights
         self._w = w
+        self._control_weights = config.control_channel_weights(
+            goal_on_base=human is not None and human.goal_index == KEY_POINT_INDEX['pelvis'])
         # Fixed inputs, converted once.
         if human is not None:
             self._human_goal = None if human.goal is None else _tensor(
@@ -304,7 +306,7 @@ class MotionProblem:
             points = human['key_points']
             aux.update(human)
             if delta is not None and w.control > 0:
-                terms['control'] = costs.control_cost(delta)
+                terms['control'] = costs.control_cost(delta, self._control_weights)
             if self._human_goal is not None and w.goal > 0:
                 terms['goal'] = costs.goal_cost(points[-1, self.human.goal_index], self._human_goal)
             if self.scene is not None and w.obstacle > 0:
@@ -366,6 +368,11 @@ class MotionProblem:
                 v = g.detach().to(self.dtype)
             out[k] = v
         return out
+
+    @property
+    def control_weights(self) -> Optional[torch.Tensor]:
+        """(66,) relative weights of c_c per channel of delta (None: all 1)."""
+        return self._control_weights
 
     def solve(self, init: Optional[Variables] = None,
               fallback: Optional[Variables] = None,

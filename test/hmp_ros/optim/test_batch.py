@@ -44,7 +44,10 @@ def _setup():
     models = [HumanModel.default(),
               HumanModel({j: 1.1 * np.asarray(o) for j, o in HumanModel.default().offsets.items()}),
               HumanModel.default()]
-    config = OptimizationConfig.default().with_solver(max_iterations=200)
+    # The paper's plain ||delta||^2: the toy rollout drifts the whole body over a
+    # metre from the goal, which only the base can carry back.
+    config = OptimizationConfig.default().with_solver(max_iterations=200).replace(
+        base_position_control=1.0)
     goals = []
     for b, model in enumerate(models):
         now = model.torch_key_points(torch.as_tensor(last[b]))
@@ -104,3 +107,24 @@ def test_obstacle_pushes_points_out_and_bad_windows_fall_back():
     result = broken.solve()
     assert result.fell_back[1]
     torch.testing.assert_close(result.delta[1], torch.zeros(HORIZON, 66, dtype=torch.float64))
+
+
+def test_control_weights_the_base_position_only_for_goals_off_the_base():
+    # A hand goal pays base_position_control for delta's base position; a pelvis
+    # goal, which the base has to carry, the paper's plain ||delta||^2.
+    last, models, _, goals = _setup()
+    config = OptimizationConfig.default()
+    offsets = np.stack([m.offset_array for m in models])
+    index = [KEY_POINT_INDEX['rWrist'], KEY_POINT_INDEX['pelvis'], KEY_POINT_INDEX['lWrist']]
+    batch = BatchHumanProblem(config, IntegratingRollout(last), batch_key_points(offsets),
+                              HORIZON, goals, index)
+    delta = torch.zeros(3, HORIZON, 66, dtype=torch.float64)
+    delta[:, :, 0] = 1e-3                       # base x only
+    with torch.no_grad():
+        cost, _, _ = batch.per_window(delta)
+        moved = batch.key_points_fn(batch.rollout(delta))[torch.arange(3), -1, batch.goal_index]
+    goal_part = config.weights.goal * ((moved - batch.goals) ** 2).sum(dim=1)
+    control = (cost - goal_part) / (config.weights.control * HORIZON * 1e-6)
+    assert config.base_position_control > 1
+    np.testing.assert_allclose(control.numpy(), [config.base_position_control, 1.0,
+                                                 config.base_position_control], rtol=1e-6)

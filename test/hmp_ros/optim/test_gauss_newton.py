@@ -19,8 +19,12 @@ from hmp_ros.skeleton import KEY_POINT_INDEX
 torch.set_num_threads(1)
 WRIST = KEY_POINT_INDEX['rWrist']
 PELVIS = KEY_POINT_INDEX['pelvis']
-GN = OptimizationConfig().with_solver(method='gauss_newton', max_iterations=20)
-LBFGS = OptimizationConfig().with_solver(method='lbfgs')
+# The paper's plain c_c = ||delta||^2 on these problems: the toy networks barely
+# react to a joint's delta, and goals half a metre off are only reached through
+# the base; the weighted c_c of the shipped configuration has its own test below.
+PAPER = OptimizationConfig().replace(base_position_control=1.0)
+GN = PAPER.with_solver(method='gauss_newton', max_iterations=20)
+LBFGS = PAPER.with_solver(method='lbfgs')
 
 
 def wrist_goal(roll, key_points, horizon, offset=(0.1, -0.2, 0.35)):
@@ -229,13 +233,15 @@ def test_crossing_robot_yields_more_than_the_human(key_points, walker_crossing):
 
 
 def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_points):
-    # The preparation phase's rows: d(goal point)/d(delta), scaled as the goal
-    # residual, checked against central differences along random directions.
+    # The preparation phase's rows: d(goal point)/dz (z = delta, its base-position
+    # channels scaled by sqrt(base_position_control)), scaled as the goal residual,
+    # checked against central differences along random directions.
     roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
     task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
-    problem = MotionProblem(GN, task, dtype=torch.float32)
+    shipped_gn = OptimizationConfig().with_solver(method='gauss_newton', max_iterations=20)
+    problem = MotionProblem(shipped_gn, task, dtype=torch.float32)
     delta = torch.full((30, 66), 1e-3)
-    rows = gn.goal_rows_at(problem, delta, GN.solver)
+    rows = gn.goal_rows_at(problem, delta, shipped_gn.solver)
     assert rows.shape == (3, 30 * 66) and rows.dtype == torch.float64
     scale = np.sqrt(2 * GN.weights.goal)
     rng = np.random.default_rng(0)
@@ -244,7 +250,7 @@ def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_po
         with torch.no_grad():
             ahead, back = (kp(roll(delta + s * v))[-1, WRIST].double() for s in (1.0, -1.0))
         finite = (ahead - back) / 2
-        linear = rows @ v.double().reshape(-1) / scale
+        linear = rows @ (v.double() * shipped_gn.control_channel_weights().sqrt()).reshape(-1) / scale
         assert float((linear - finite).norm()) < 0.05 * float(finite.norm()), (linear, finite)
     # Not goal-only (an obstacle term): no rows to carry.
     scene = Scene([Sphere(goal + np.array([0.0, 0.0, 1.0]), 0.1)])
@@ -291,3 +297,29 @@ def test_a_speculative_carried_step_costs_one_pass(shipped, make_history, key_po
     off, counting = second(at + torch.tensor([0.5, -0.5, 0.5], dtype=torch.float64))
     assert counting.passes == 2 and off.iterations == 1
     assert off.cost_final < off.cost_initial
+
+
+def test_a_costlier_base_position_moves_the_base_less_at_the_reference_optimum(
+        standing_gru, key_points):
+    """c_c weighting delta's base-position channels: the solver's scaled variables
+    reach L-BFGS's optimum of the weighted cost, and that optimum pushes the base less."""
+    roll, _ = standing_gru
+    goal = wrist_goal(roll, key_points, 20)
+    weighted = GN.replace(base_position_control=100.0)
+    reference = solve(roll, key_points, 20, goal, LBFGS.replace(base_position_control=100.0))
+    result = solve(roll, key_points, 20, goal, weighted)
+    plain = solve(roll, key_points, 20, goal, GN.replace(base_position_control=1.0))
+    assert not result.fell_back
+    assert result.cost_final <= 1.02 * reference.cost_final
+    # the reported cost is the weighted one, for the returned delta
+    delta = result.variables['delta']
+    weights = torch.ones(66, dtype=torch.float64)
+    weights[:3] = 100.0
+    assert float(result.terms['control']) == pytest.approx(float((delta ** 2 * weights).sum()))
+    base = lambda r: float(r.variables['delta'][:, :3].norm())  # noqa: E731
+    assert base(result) < 0.5 * base(plain)
+    wrist = key_points(result.aux['states'])[-1, WRIST]
+    assert float((wrist - torch.tensor(goal)).norm()) < 0.02
+    # A goal on the pelvis is the base's to carry: the plain ||delta||^2.
+    pelvis = HumanTask(roll, key_points, 20, goal=goal, goal_index=PELVIS)
+    assert MotionProblem(weighted, pelvis).control_weights is None

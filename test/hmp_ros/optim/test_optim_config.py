@@ -28,6 +28,7 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'alpha': 'big'}, 'alpha must be a number'),
     ({'smoothness': 'chomp'}, 'smoothness must be one of'),
     ({'delta_mode': 'jerk'}, 'delta_mode must be one of'),
+    ({'base_position_control': 0}, 'base_position_control must be positive'),
     ({'human_robot': {'form': 'barrier'}}, 'human_robot: form must be one of'),
     ({'human_robot': {'planar': 1}}, 'planar must be true or false'),
     ({'solver': {'max_iterations': 2.5}}, 'max_iterations must be an integer'),

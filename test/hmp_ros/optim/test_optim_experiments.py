@@ -20,7 +20,10 @@ WRIST = KEY_POINT_INDEX['rWrist']
 PELVIS = KEY_POINT_INDEX['pelvis']
 # The scenarios here move the robot faster than its URDF limits: the earlier
 # weights (no speed or velocity terms, lambda_6 = 1).
-CONFIG = OptimizationConfig().with_weights(robot_speed=0.0, robot_velocity=0.0, robot_smoothness=1.0)
+# weights (no speed or velocity terms, lambda_6 = 1), and the paper's plain
+# c_c = ||delta||^2 (the toy network reaches its goals only through the base).
+CONFIG = OptimizationConfig().with_weights(robot_speed=0.0, robot_velocity=0.0, robot_smoothness=1.0
+                                          ).replace(base_position_control=1.0)
 D = torch.float64
 
 

@@ -18,7 +18,9 @@ from hmp_ros.skeleton import KEY_POINT_INDEX
 torch.set_num_threads(1)
 WRIST = KEY_POINT_INDEX['rWrist']
 PELVIS = KEY_POINT_INDEX['pelvis']
-CONFIG = OptimizationConfig().with_solver(method="lbfgs")  # the reference solver
+# The reference solver, with the paper's plain c_c = ||delta||^2 (the toy network
+# reaches goals half a metre off only through the base).
+CONFIG = OptimizationConfig().with_solver(method="lbfgs").replace(base_position_control=1.0)
 
 
 def wrist_goal(roll, key_points, horizon, offset=(0.1, -0.2, 0.35)):
