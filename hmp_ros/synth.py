@@ -104,7 +104,12 @@ def synthesize(seconds: float = 20.0, seed: int = 0, rate: float = 30.0,
         put(f'{side}ShoulderRotX', arm_swing - elevation)
         put(f'{side}ShoulderRotY', sign * (_ARM_DOWN - 0.5 * spread))
         put(f'{side}ElbowRotZ', -sign * (0.25 + 0.4 * swing + elbow * (1 - 0.5 * elevation / 2.2)))
-    return states
+    # The convention of retargeted captures (hmp_ros.retarget): the same joint
+    # positions, every bone by its minimal rotation. The Euler chains above give
+    # the arms a twist about the bone that no capture has, and the network,
+    # trained on captures, would meet it only here.
+    from .retarget import state_from_positions
+    return state_from_positions(model, model.joint_positions(states))
 
 
 def synthesize_stamped(seconds: float = 20.0, seed: int = 0, rate: float = 30.0

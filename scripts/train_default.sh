@@ -6,11 +6,14 @@
 #
 # One stage on the CPU, 3 x 256 GRU with the velocity skip (the unit predicts a
 # change of velocity), the training split of all seven
-# Bandai-Namco-Research-Motiondataset-2 archives, every augmentation (mirror,
-# segment scaling, time warp 0.8-1.25 x, input noise, vertical rotation) and
+# Bandai-Namco-Research-Motiondataset-2 archives, augmentation (mirror,
+# segment scaling, time warp 0.8-1.25 x, vertical rotation; no input noise) and
 # --still-start (windows that observe the person standing before clips that
 # start at rest). The configuration was picked on leave-one-style-out folds
-# (scripts/leave_one_style_out.py, docs/results/loso), never on the test split.
+# (scripts/leave_one_style_out.py, docs/results/loso), never on the test split:
+# without the input noise every fold run so far is better at every horizon,
+# the first frame most of all (the noise, 0.005 rad, is as large as a frame's
+# motion and teaches the network to distrust the last velocity).
 # Batches depend only on the seed and the step, so a run stopped early resumes
 # (--resume $RUN_DIR/hmp_default.last.safetensors) onto the same trajectory.
 # The best checkpoint (lowest validation loss) is copied into models/.
@@ -20,12 +23,13 @@ PYTHON=${PYTHON:-.venv/bin/python}
 HMP_DATA=${HMP_DATA:-../shared/data/bandai-namco-2}
 RUN_DIR=${RUN_DIR:-runs/default}
 STEPS=${STEPS:-8000}      # the shipped checkpoint: step 8000, the lowest validation loss
+THREADS=${THREADS:-2}     # torch threads; batches do not depend on it
 mkdir -p "$RUN_DIR"
 
 "$PYTHON" -m hmp_ros.cli train --data "$HMP_DATA" --out "$RUN_DIR/hmp_default.safetensors" \
     --hidden 256 --layers 3 --velocity-skip --batch 64 --lr 1e-3 --epochs 100 \
-    --val-fraction 0.1 --val-every 500 --seed 0 --device cpu --threads 2 --no-progress \
-    --still-start --augment all --max-steps "$STEPS"
+    --val-fraction 0.1 --val-every 500 --seed 0 --device cpu --threads "$THREADS" --no-progress \
+    --still-start --augment mirror,scale,warp --max-steps "$STEPS"
 
 cp "$RUN_DIR/hmp_default.safetensors" models/hmp_default.safetensors
 echo "shipped: models/hmp_default.safetensors"

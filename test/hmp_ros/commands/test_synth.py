@@ -35,3 +35,19 @@ def test_synth_command_writes_the_two_topics(tmp_path):
 def test_shipped_sample_bag_is_a_synthetic_motion(sample_bag):
     recording = read_human_bag(sample_bag)
     np.testing.assert_allclose(recording.states, synthesize(20, seed=0), atol=1e-12)
+
+
+def test_synthetic_bones_are_untwisted_like_retargeted_captures(test_split_clips, tmp_path):
+    # The exp-map channels that a retargeted capture leaves at zero in every frame
+    # (each bone by its minimal rotation: no twist about it) stay zero in synth.
+    from hmp_ros import state as state_layout
+    from hmp_ros.dataset import load_motions
+
+    capture = load_motions(test_split_clips[:2], cache_dir=tmp_path, progress=False)
+    still = np.all([np.abs(m.expmap).max(axis=0) < 1e-9 for m in capture], axis=0)
+    assert still.sum() >= 8
+    synth = state_layout.urdf_to_expmap(synthesize(20, seed=0), time_axis=0)
+    assert np.abs(synth[:, still]).max() < 1e-9
+    # the same joint positions as the Euler chains they come from: it still walks and reaches
+    points = HumanModel.default().key_points(synthesize(20, seed=0))
+    assert np.ptp(points[:, 1:3, 2]) > 0.15           # a wrist rises by more than 15 cm
