@@ -77,6 +77,10 @@ def run(args: argparse.Namespace) -> int:
     for bvh, bag in iterator:
         try:
             written = convert_file(bvh, bag, args.storage, args.rate, args.overwrite)
+        except FileExistsError:
+            failures += 1
+            report(f'hmp convert: error: {bvh}: {bag} exists; pass --overwrite to replace it')
+            continue
         except (ValueError, OSError) as exc:
             failures += 1
             message = one_line(exc)

@@ -31,6 +31,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         path = write_human_bag(args.out, stamps, states, HumanModel.default().to_urdf(),
                                args.storage, overwrite=args.overwrite)
+    except FileExistsError:
+        raise CommandError(f'{args.out} exists; pass --overwrite to replace it') from None
     except (OSError, ValueError) as exc:
         message = str(exc) if str(args.out) in str(exc) else f'{args.out}: {exc}'
         raise CommandError(message) from exc

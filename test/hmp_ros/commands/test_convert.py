@@ -61,3 +61,12 @@ def test_a_bad_file_in_a_directory_fails_the_run_but_keeps_good_bags(tmp_path, t
     assert main(['convert', str(source), '--out', str(out)]) == 1
     assert [p.name for p in out.iterdir()] == ['good.mcap']
     assert read_human_bag(out / 'good.mcap').states.shape[1] == len(STATE_NAMES)
+
+
+def test_an_existing_bag_is_kept_unless_overwrite(tmp_path, test_split_clips, capsys):
+    bag = tmp_path / 'clip.mcap'
+    assert main(['convert', str(test_split_clips[0]), '--out', str(bag)]) == 0
+    before = bag.read_bytes()
+    assert main(['convert', str(test_split_clips[0]), '--out', str(bag)]) == 1
+    assert 'pass --overwrite' in capsys.readouterr().err and bag.read_bytes() == before
+    assert main(['convert', str(test_split_clips[0]), '--out', str(bag), '--overwrite']) == 0

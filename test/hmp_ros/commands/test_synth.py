@@ -51,3 +51,13 @@ def test_synthetic_bones_are_untwisted_like_retargeted_captures(test_split_clips
     # the same joint positions as the Euler chains they come from: it still walks and reaches
     points = HumanModel.default().key_points(synthesize(20, seed=0))
     assert np.ptp(points[:, 1:3, 2]) > 0.15           # a wrist rises by more than 15 cm
+
+
+def test_an_existing_bag_is_kept_unless_overwrite(tmp_path, capsys):
+    bag = tmp_path / 'synth.mcap'
+    assert main(['synth', '--out', str(bag), '--seconds', '1']) == 0
+    before = bag.read_bytes()
+    assert main(['synth', '--out', str(bag), '--seconds', '2']) == 1
+    assert 'pass --overwrite' in capsys.readouterr().err and bag.read_bytes() == before
+    assert main(['synth', '--out', str(bag), '--seconds', '2', '--overwrite']) == 0
+    assert len(read_human_bag(bag)) == 61
