@@ -112,13 +112,19 @@ delta_mode: acceleration
 
 # c_c's weight on delta's base-position channels (the pelvis x, y, z),
 # relative to the joints' and the base rotation's, for a goal on any key point
-# but the pelvis (1 = the paper's plain ||delta||^2; a goal on the pelvis, as
-# in walking, obstacles and crossing, always has 1: the base has to carry it).
-# With 1, a hand goal is cheapest reached by carrying the whole body toward it,
-# which moves every key point away from where the person goes: on 32
-# test-split reaching windows the goal-informed body error at 1 s is 1.05 x
-# the network's with 1, 0.80 with 100, 0.77 with 1000, 0.78 with 10000.
-base_position_control: 1000.0
+# but the pelvis (a goal on the pelvis, as in walking, obstacles and crossing,
+# always has 1: the base has to carry it). 1 = the paper's plain ||delta||^2.
+# With 1, a hand goal is cheapest reached by carrying the whole body toward
+# it, which moves every key point away from where the person goes: on the
+# 114 test-split reaching windows the goal-informed body error at 1 s is
+# 1.09 x the network's, 0.81 x with 1000 (32 windows: 0.80 with 100, 0.78
+# with 10000; held-out styles: no difference, mean 0.99 x with 1, 100, 1000).
+# But a weighted base leaves the goal to the joints, through the network, and
+# the online solver no longer converges within a cycle: the goal probe's
+# median wrist error 1.8 cm with 1, 4.3 cm with 100, 4.8 cm with 1000 (target
+# 3 cm); hmp bench goal error 0.5 cm -> 1.9 cm, p95 35.7 -> 46.6 ms (README,
+# reaching). So the default stays the paper's; 1000 is for offline use.
+base_position_control: 1.0
 
 # Steps the previous cycle's solution is shifted by to warm-start the next
 # (one prediction cycle per frame).

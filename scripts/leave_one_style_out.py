@@ -4,6 +4,7 @@
     scripts/leave_one_style_out.py                       # both configurations, all styles
     scripts/leave_one_style_out.py --config full=all --steps 400 --style elderly
     scripts/leave_one_style_out.py --config fullskip=all+skip     # + --velocity-skip
+    scripts/leave_one_style_out.py --config small=mirror,scale,warp,noise0.2+skip  # noise x 0.2
 
 Each fold trains ``hmp train --hold-out-style STYLE`` for the same number of
 steps (so configurations compare at equal length), then forecasts the held-out
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import time
@@ -47,6 +49,16 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
     last = last_checkpoint_path(out)
     skip = augment.endswith('+skip')
     augment = augment[:-len('+skip')] if skip else augment
+    # 'noise0.2' in the list: the input noise at 0.2 x its default sigmas.
+    items, noise_scale = [], None
+    for item in augment.split(','):
+        match = re.fullmatch(r'noise([0-9.]+)', item.strip())
+        if match:
+            items.append('noise')
+            noise_scale = match.group(1)
+        else:
+            items.append(item)
+    augment = ','.join(items)
     command = [sys.executable, '-m', 'hmp_ros.cli', 'train', '--data', str(args.data),
                '--out', str(out), '--hold-out-style', style, '--augment', augment,
                '--max-steps', str(args.steps), '--hidden', '256', '--layers', '3',
@@ -57,6 +69,8 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
                '--threads', str(args.threads), '--no-progress']
     if skip:
         command.append('--velocity-skip')
+    if noise_scale is not None:
+        command += ['--noise-scale', noise_scale]
     if last.exists():
         command += ['--resume', str(last)]
     print(f'[{name}/{style}] training {args.steps} steps'
@@ -84,6 +98,10 @@ def reach_fold(args, style: str, checkpoint: Path, plots: Path) -> dict:
     staged = argparse.Namespace(out=plots, max_windows=args.reaching,
                                 config=None)
     result = experiments.run('reaching', motions, checkpoint, staged)
+    from hmp_ros.optim.config import OptimizationConfig
+    shipped = OptimizationConfig.default()       # what experiments.run solves with
+    result['optimization'] = {'delta_mode': shipped.delta_mode,
+                              'base_position_control': shipped.base_position_control}
     result['style'] = style
     result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
                                else checkpoint)
@@ -98,12 +116,16 @@ def _write_json(target: Path, result: dict) -> None:
 
 
 def _reaching_cell(path: Path) -> str:
-    """'goal-informed / network body error at 1 s (windows)', or '' without a run."""
+    """'goal-informed / network | network / zero velocity' at 1 s (windows), or two
+    empty cells without a run."""
     if not path.exists():
-        return ''
-    m = json.loads(path.read_text())['methods']
-    return (f"{m['optimized_goal']['body'][-1] / m['network']['body'][-1]:.2f} "
-            f"({json.loads(path.read_text())['n_windows']})")
+        return ' | '
+    result = json.loads(path.read_text())
+    m = result['methods']
+    factor = result.get('optimization', {}).get('base_position_control')
+    net = m['network']['body'][-1]
+    return (f"{m['optimized_goal']['body'][-1] / net:.2f} | {net / m['zero_velocity']['body'][-1]:.2f} "
+            f"({result['n_windows']}" + ('' if factor is None else f', base {factor:g}') + ')')
 
 
 def summary(results_dir: Path) -> str:
@@ -111,8 +133,9 @@ def summary(results_dir: Path) -> str:
              'Written by `scripts/leave_one_style_out.py`. Each row: a network trained '
              'without that style for the same number of steps, scored (last checkpoint) on the '
              "style's training-split clips. Body error (sum over the 9 key points, metres). "
-             "Reaching: the goal-informed body error at 1 s over the network's on the style's "
-             'raise-up windows (`--reaching`; their number in brackets).', '']
+             "Reaching: the goal-informed body error at 1 s over the network's, and the "
+             "network's over zero velocity's, on the style's raise-onset windows "
+             '(`--reaching`; their number and `base_position_control` in brackets).', '']
     for config_dir in sorted(p for p in results_dir.iterdir() if p.is_dir()):
         paths = sorted(p for p in config_dir.glob('*.json') if not p.name.endswith('.reaching.json'))
         folds = [json.loads(p.read_text()) for p in paths]
@@ -123,8 +146,8 @@ def summary(results_dir: Path) -> str:
                   f'{meta.get("steps")} steps)', '',
                   '| held-out style | windows | net / zero vel. at 1 s | net / const. vel. at 1 s '
                   '| below const. vel. at every horizon | first frame: net / const. vel. '
-                  '| reaching: goal / net at 1 s |',
-                  '|---|---|---|---|---|---|---|']
+                  '| reaching: goal / net at 1 s | reaching: net / zero vel. at 1 s |',
+                  '|---|---|---|---|---|---|---|---|']
         ratios = []
         for path, fold in zip(paths, folds):
             m = fold['methods']

@@ -6,14 +6,15 @@
 #
 # One stage on the CPU, 3 x 256 GRU with the velocity skip (the unit predicts a
 # change of velocity), the training split of all seven
-# Bandai-Namco-Research-Motiondataset-2 archives, augmentation (mirror,
-# segment scaling, time warp 0.8-1.25 x, vertical rotation; no input noise) and
+# Bandai-Namco-Research-Motiondataset-2 archives, every augmentation (mirror,
+# segment scaling, time warp 0.8-1.25 x, input noise, vertical rotation) and
 # --still-start (windows that observe the person standing before clips that
 # start at rest). The configuration was picked on leave-one-style-out folds
-# (scripts/leave_one_style_out.py, docs/results/loso), never on the test split:
-# without the input noise every fold run so far is better at every horizon,
-# the first frame most of all (the noise, 0.005 rad, is as large as a frame's
-# motion and teaches the network to distrust the last velocity).
+# (scripts/leave_one_style_out.py, docs/results/loso), never on the test split.
+# The input noise stays: without it the forecast and the first predicted frame
+# are better on every held-out style, but a person standing still before a
+# raise is predicted worse than zero velocity (the model card, "Without input
+# noise"); AUGMENT=mirror,scale,warp trains that candidate.
 # Batches depend only on the seed and the step, so a run stopped early resumes
 # (--resume $RUN_DIR/hmp_default.last.safetensors) onto the same trajectory.
 # The best checkpoint (lowest validation loss) is copied into models/.
@@ -24,12 +25,13 @@ HMP_DATA=${HMP_DATA:-../shared/data/bandai-namco-2}
 RUN_DIR=${RUN_DIR:-runs/default}
 STEPS=${STEPS:-8000}      # the shipped checkpoint: step 8000, the lowest validation loss
 THREADS=${THREADS:-2}     # torch threads; batches do not depend on it
+AUGMENT=${AUGMENT:-all}   # mirror,scale,warp: the candidate without input noise (model card)
 mkdir -p "$RUN_DIR"
 
 "$PYTHON" -m hmp_ros.cli train --data "$HMP_DATA" --out "$RUN_DIR/hmp_default.safetensors" \
     --hidden 256 --layers 3 --velocity-skip --batch 64 --lr 1e-3 --epochs 100 \
     --val-fraction 0.1 --val-every 500 --seed 0 --device cpu --threads "$THREADS" --no-progress \
-    --still-start --augment mirror,scale,warp --max-steps "$STEPS"
+    --still-start --augment "$AUGMENT" --max-steps "$STEPS"
 
 cp "$RUN_DIR/hmp_default.safetensors" models/hmp_default.safetensors
 echo "shipped: models/hmp_default.safetensors"

@@ -58,6 +58,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     opt.add_argument('--augment', default='none', metavar='LIST',
                      help='comma-separated augmentations besides the vertical rotation: '
                           'mirror, scale, warp, noise; or all / none (none)')
+    opt.add_argument('--noise-scale', type=float, default=1.0, metavar='S',
+                     help='with --augment noise: the input noise, S times the default sigmas '
+                          '(2 mm base, 0.005 rad rotations; 1)')
     opt.add_argument('--max-steps', type=int, default=None,
                      help='stop after this many optimiser steps in all (equal-length runs)')
     opt.add_argument('--seed', type=int, default=0, help='seed of weights and batches (0)')
@@ -100,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
             val_every=args.val_every, max_minutes=args.max_minutes,
             position_weight=args.position_weight, grad_clip=args.grad_clip or None,
             workers=args.workers, resume=args.resume, progress=not args.no_progress,
-            augment=parse_augmentations(args.augment), max_steps=args.max_steps)
+            augment=parse_augmentations(args.augment), noise_scale=args.noise_scale,
+            max_steps=args.max_steps)
         if args.stride < 1:
             raise ValueError(f'invalid stride: {args.stride}')
         if args.out.suffix not in ('.safetensors', '.pt', '.pth'):

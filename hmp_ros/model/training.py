@@ -68,6 +68,7 @@ class TrainConfig:
     progress: bool = True
     stats_windows: int = 8192
     augment: Tuple[str, ...] = ()
+    noise_scale: float = 1.0            # the input noise's sigmas, times the defaults
     max_steps: Optional[int] = None
 
     def __post_init__(self):
@@ -76,7 +77,8 @@ class TrainConfig:
                   'lr': self.lr > 0 and math.isfinite(self.lr),
                   'observed': self.observed >= 2, 'predicted': self.predicted >= 1,
                   'val_every': self.val_every >= 1, 'workers': self.workers >= 0,
-                  'position_weight': self.position_weight >= 0}
+                  'position_weight': self.position_weight >= 0,
+                  'noise_scale': self.noise_scale > 0 and math.isfinite(self.noise_scale)}
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f'invalid {name}: {getattr(self, name)!r}')
@@ -146,8 +148,9 @@ class _EpochBatches(Dataset):
 
     def __init__(self, windows: np.ndarray, batches: List[List[int]], seed: int,
                  epoch: int, rank: int, start: int, length: int = 0,
-                 augment: Sequence[str] = (), observed: int = 0):
+                 augment: Sequence[str] = (), observed: int = 0, noise_scale: float = 1.0):
         self.windows, self.batches = windows, batches
+        self.noise_scale = noise_scale
         self.seed, self.epoch, self.rank, self.start = seed, epoch, rank, start
         self.length = length or windows.shape[1]
         self.augment, self.observed = tuple(augment), observed
@@ -163,7 +166,8 @@ class _EpochBatches(Dataset):
         if 'noise' not in self.augment:
             return clean, clean
         noisy = batch.copy()
-        noisy[:, :self.observed] += input_noise(noisy[:, :self.observed].shape, rng)
+        noisy[:, :self.observed] += input_noise(noisy[:, :self.observed].shape, rng,
+                                                self.noise_scale)
         return clean, torch.from_numpy(noisy.astype(np.float32))
 
 
@@ -295,7 +299,9 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             'world_size': ctx.world_size, 'lr': config.lr, 'optimizer': 'Adam',
             'seed': config.seed, 'position_weight': config.position_weight,
             'grad_clip': config.grad_clip,
-            'augmentation': ', '.join(('random rotation about Z (uniform)',) + config.augment),
+            'augmentation': ', '.join(('random rotation about Z (uniform)',) + tuple(
+                f'noise x {config.noise_scale:g}' if a == 'noise' and config.noise_scale != 1
+                else a for a in config.augment)),
             'train_windows': int(len(train_windows)),
             'val_windows': int(0 if val_windows is None else len(val_windows)),
             'training_time_s': round(elapsed_before + time.monotonic() - started, 1),
@@ -356,7 +362,7 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
         while epoch < config.epochs and not stopped:
             batches = epoch_batches(len(train_windows), config.batch, config.seed, epoch, ctx)
             data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch,
-                                 length, config.augment, config.observed)
+                                 length, config.augment, config.observed, config.noise_scale)
             loader = DataLoader(data, batch_size=None, shuffle=False,
                                 num_workers=config.workers,
                                 persistent_workers=False)

@@ -93,7 +93,7 @@ class OptimizationConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     warm_start_shift: int = 1           # steps the previous solution is shifted by
     delta_mode: str = 'acceleration'    # or 'velocity' (see DELTA_MODES)
-    base_position_control: float = 1000.0  # c_c's weight on delta's base-position channels
+    base_position_control: float = 1.0     # c_c's weight on delta's base-position channels
                                            # for goals off the base, relative to the others
                                            # (1: the paper's ||delta||^2)
 

@@ -63,6 +63,9 @@ def test_augmented_batch_has_the_training_length_and_is_deterministic(make_windo
     noise = input_noise((10000, 66), np.random.default_rng(0))
     assert noise[:, :3].std() == pytest.approx(0.002, rel=0.05)
     assert noise[:, 3:].std() == pytest.approx(0.005, rel=0.05)
+    smaller = input_noise((10000, 66), np.random.default_rng(0), scale=0.2)
+    assert smaller[:, :3].std() == pytest.approx(0.0004, rel=0.05)
+    assert smaller[:, 3:].std() == pytest.approx(0.001, rel=0.05)
 
 
 def test_augmentation_names_are_checked():
@@ -95,3 +98,17 @@ def test_cli_trains_with_every_augmentation_and_a_held_out_style(real_clips, tmp
     capsys.readouterr()
     assert cli.main(common + ['--hold-out-style', 'sleepy']) == 1
     assert 'no such style' in capsys.readouterr().err
+
+
+def test_batches_carry_the_scaled_input_noise_on_the_observed_frames_only(make_windows):
+    from hmp_ros.model.training import TrainConfig, _EpochBatches
+
+    windows = canonical_windows(make_windows(64, 60))
+    data = _EpochBatches(windows, [list(range(64))], seed=0, epoch=0, rank=0, start=0,
+                         length=60, augment=('noise',), observed=30, noise_scale=0.2)
+    clean, noisy = data[0]
+    diff = (noisy - clean).double().numpy()
+    assert np.abs(diff[:, 30:]).max() == 0
+    assert diff[:, :30, 3:].std() == pytest.approx(0.001, rel=0.05)
+    with pytest.raises(ValueError, match='noise_scale'):
+        TrainConfig(out='model.safetensors', noise_scale=0.0)

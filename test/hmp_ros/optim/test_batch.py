@@ -113,7 +113,7 @@ def test_control_weights_the_base_position_only_for_goals_off_the_base():
     # A hand goal pays base_position_control for delta's base position; a pelvis
     # goal, which the base has to carry, the paper's plain ||delta||^2.
     last, models, _, goals = _setup()
-    config = OptimizationConfig.default()
+    config = OptimizationConfig.default().replace(base_position_control=1000.0)
     offsets = np.stack([m.offset_array for m in models])
     index = [KEY_POINT_INDEX['rWrist'], KEY_POINT_INDEX['pelvis'], KEY_POINT_INDEX['lWrist']]
     batch = BatchHumanProblem(config, IntegratingRollout(last), batch_key_points(offsets),
@@ -125,6 +125,5 @@ def test_control_weights_the_base_position_only_for_goals_off_the_base():
         moved = batch.key_points_fn(batch.rollout(delta))[torch.arange(3), -1, batch.goal_index]
     goal_part = config.weights.goal * ((moved - batch.goals) ** 2).sum(dim=1)
     control = (cost - goal_part) / (config.weights.control * HORIZON * 1e-6)
-    assert config.base_position_control > 1
     np.testing.assert_allclose(control.numpy(), [config.base_position_control, 1.0,
                                                  config.base_position_control], rtol=1e-6)

@@ -234,14 +234,15 @@ def test_crossing_robot_yields_more_than_the_human(key_points, walker_crossing):
 
 def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_points):
     # The preparation phase's rows: d(goal point)/dz (z = delta, its base-position
-    # channels scaled by sqrt(base_position_control)), scaled as the goal residual,
+    # channels scaled by sqrt(base_position_control), here 1000), scaled as the goal residual,
     # checked against central differences along random directions.
     roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
     task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
-    shipped_gn = OptimizationConfig().with_solver(method='gauss_newton', max_iterations=20)
-    problem = MotionProblem(shipped_gn, task, dtype=torch.float32)
+    weighted_gn = OptimizationConfig().with_solver(method='gauss_newton', max_iterations=20
+                                                  ).replace(base_position_control=1000.0)
+    problem = MotionProblem(weighted_gn, task, dtype=torch.float32)
     delta = torch.full((30, 66), 1e-3)
-    rows = gn.goal_rows_at(problem, delta, shipped_gn.solver)
+    rows = gn.goal_rows_at(problem, delta, weighted_gn.solver)
     assert rows.shape == (3, 30 * 66) and rows.dtype == torch.float64
     scale = np.sqrt(2 * GN.weights.goal)
     rng = np.random.default_rng(0)
@@ -250,7 +251,7 @@ def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_po
         with torch.no_grad():
             ahead, back = (kp(roll(delta + s * v))[-1, WRIST].double() for s in (1.0, -1.0))
         finite = (ahead - back) / 2
-        linear = rows @ (v.double() * shipped_gn.control_channel_weights().sqrt()).reshape(-1) / scale
+        linear = rows @ (v.double() * weighted_gn.control_channel_weights().sqrt()).reshape(-1) / scale
         assert float((linear - finite).norm()) < 0.05 * float(finite.norm()), (linear, finite)
     # Not goal-only (an obstacle term): no rows to carry.
     scene = Scene([Sphere(goal + np.array([0.0, 0.0, 1.0]), 0.1)])
