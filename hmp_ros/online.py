@@ -710,10 +710,6 @@ class OnlinePredictor:
                 continue
         return ends, (np.stack(histories) if histories else None)
 
-    def owes_delta(self, person: str, end: int) -> bool:
-        """Whether a late answer for ``end`` carries the newest solve's delta."""
-        return self._late_delta(person, int(end), self.horizon) is not None
-
     def late_deltas(self, ends: Sequence[Tuple[str, int]]) -> List[Optional[np.ndarray]]:
         """The delta (horizon, 66) each late answer for (person, end stamp) carries,
         or None (the plain network), as :meth:`predict_many` would use now."""

@@ -20,13 +20,10 @@ import torch
 
 from hmp_ros.scene.primitives import Scene
 
-from hmp_ros.skeleton import KEY_POINT_INDEX
-
 from . import costs
 from .config import OptimizationConfig
 from .solver import Evaluation, solve
 
-PELVIS = KEY_POINT_INDEX['pelvis']
 BatchRollout = Callable[[torch.Tensor], torch.Tensor]      # (B, T, 66) -> (B, T, 66)
 BatchKeyPoints = Callable[[torch.Tensor], torch.Tensor]    # (B, T, 66) -> (B, T, 9, 3)
 
@@ -63,8 +60,7 @@ class BatchHumanProblem:
         if self.goal_index.shape != (self.batch,):
             raise ValueError(f'goal_index must have {self.batch} entries')
         # c_c's channel weights of each window (B, 1, 66), or None when all are 1.
-        weights = [config.control_channel_weights(goal_on_base=int(i) == PELVIS)
-                   for i in self.goal_index]
+        weights = [config.control_channel_weights(int(i)) for i in self.goal_index]
         self._control_weights = None if all(w is None for w in weights) else torch.stack(
             [torch.ones(66, dtype=torch.float64) if w is None else w for w in weights])[:, None]
         self.start_points = None if start_points is None else torch.as_tensor(

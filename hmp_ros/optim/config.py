@@ -15,6 +15,7 @@ from typing import Any, Mapping, Optional, Union
 
 
 from hmp_ros.safe_io import YamlFileError, load_yaml, one_line
+from hmp_ros.skeleton import KEY_POINT_INDEX
 
 from .costs import HUMAN_ROBOT_FORMS, SMOOTHNESS_VARIANTS
 
@@ -97,10 +98,12 @@ class OptimizationConfig:
                                            # for goals off the base, relative to the others
                                            # (1: the paper's ||delta||^2)
 
-    def control_channel_weights(self, goal_on_base: bool = False) -> Optional['torch.Tensor']:
-        """(66,) relative weights of c_c per channel of delta, or None when all are 1
-        (always for a goal on the base, which the base has to carry there)."""
-        if self.base_position_control == 1.0 or goal_on_base:
+    def control_channel_weights(self, goal_index: Optional[int] = None
+                                ) -> Optional['torch.Tensor']:
+        """(66,) relative weights of c_c per channel of delta for a goal on key point
+        ``goal_index`` (None: no goal), or None when all are 1 (always for a goal
+        on the pelvis, which the base has to carry there)."""
+        if self.base_position_control == 1.0 or goal_index == KEY_POINT_INDEX['pelvis']:
             return None
         import torch
         weights = torch.ones(66, dtype=torch.float64)

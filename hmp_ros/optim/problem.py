@@ -162,7 +162,7 @@ class MotionProblem:
         w = config.weights
         self._w = w
         self._control_weights = config.control_channel_weights(
-            goal_on_base=human is not None and human.goal_index == KEY_POINT_INDEX['pelvis'])
+            None if human is None else human.goal_index)
         # Fixed inputs, converted once.
         if human is not None:
             self._human_goal = None if human.goal is None else _tensor(

@@ -229,7 +229,8 @@ def test_late_frames_that_carry_a_delta_share_the_plans_pass(recording):
     planner.set_goal([3.0, 1.0])
     planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
     late = online.late_stamps(online.last_stamp() - 4 * round(1e9 / 30), round(1e9 / 30))
-    assert len(late) == 3 and all(online.owes_delta('default', s) for s in late)
+    assert len(late) == 3 and all(d is not None for d in
+                                  online.late_deltas([('default', s) for s in late]))
     expected = online.predict_many(late)           # before the plan's solve moves the warm start
     handed = []
     planner.plan(now, on_human=lambda human, late: handed.append(late), late_stamps=late)
