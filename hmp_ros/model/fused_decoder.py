@@ -153,12 +153,23 @@ class FusedDecoder:
         delta_k; v_k = h_k W_out^T + b, plus u_{k-1} or v_{k-1} with the skip;
         step k's GRU input is (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's
         hidden state.
+
+        A GRU cell's local derivatives do not depend on the adjoints, so they
+        are formed for all steps at once before the loop (:func:`_cell_factors`);
+        the loop then makes nine small operations per cell instead of twenty,
+        which at these sizes is most of the backward pass's time.
         """
         n_h = self.hidden
         horizon = grad_states.shape[1]
         skip_u = self.velocity_skip and self.delta_persists
         skip_v = self.velocity_skip and not self.delta_persists
+        factors = [_cell_factors([step[i] for step in saved], n_h) for i in range(self.layers)] \
+            if saved else []
+        w_hh_rz = [w[:2 * n_h] for w in self.w_hh]
+        w_hh_n = [w[2 * n_h:] for w in self.w_hh]
         grad_delta = torch.empty_like(grad_states)
+        batch = grad_states.shape[0]
+        d_gi = torch.empty(batch, 3 * n_h, dtype=grad_states.dtype, device=grad_states.device)
         carry_s = torch.zeros_like(grad_states[:, 0])
         carry_u = torch.zeros_like(carry_s)
         carry_v = torch.zeros_like(carry_s)
@@ -172,20 +183,40 @@ class FusedDecoder:
             g_v = g_u + carry_v if skip_v else g_u
             g_next = g_v @ self.w_out      # v_k = h3_k W_out^T + b (+ the skip)
             for i in range(self.layers - 1, -1, -1):
-                h_prev, rz, n, gh_n = saved[k - 1][i]
+                a, p_r, p_z, r, z = (f[k - 1] for f in factors[i])
                 g = g_next if carry_h[i] is None else g_next + carry_h[i]
-                r, z = rz[:, :n_h], rz[:, n_h:]
-                d_an = g * (1 - z) * (1 - n * n)
-                d_rz = torch.cat((d_an * gh_n, g * (h_prev - n)), dim=1) * rz * (1 - rz)
-                d_gi = torch.cat((d_rz, d_an), dim=1)
-                d_gh = torch.cat((d_rz, d_an * r), dim=1)
-                carry_h[i] = torch.addmm(g * z, d_gh, self.w_hh[i])
+                d_an = torch.mul(g, a, out=d_gi[:, 2 * n_h:])
+                torch.mul(d_an, p_r, out=d_gi[:, :n_h])
+                torch.mul(g, p_z, out=d_gi[:, n_h:2 * n_h])
+                h = torch.addmm(g * z, d_gi[:, :2 * n_h], w_hh_rz[i])
+                carry_h[i] = torch.addmm(h, d_an * r, w_hh_n[i])
                 g_next = d_gi @ self.w_ih[i]
             # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
             carry_s = g_s + g_next[:, :STATE_DIM]
             carry_u = g_next[:, STATE_DIM:] + (g_v if skip_u else 0)
             carry_v = g_v      # read by the step before only with skip_v
         return grad_delta
+
+
+def _cell_factors(steps, n_h: int):
+    """One GRU layer's local derivatives at every step, from the forward pass's
+    (h_prev, [r, z], n, W_hn h + b_hn) per step, each (steps, B, H):
+
+    * ``a`` = (1 - z)(1 - n^2): the adjoint g of h' = (1 - z) n + z h_prev
+      gives g a on the candidate's pre-activation;
+    * ``p_r`` = (W_hn h + b_hn) r (1 - r): times that, on r's pre-activation;
+    * ``p_z`` = (h_prev - n) z (1 - z): times g, on z's pre-activation;
+    * ``r``, ``z`` themselves (g z is the adjoint passed straight to h_prev).
+    """
+    h_prev = torch.stack([s[0] for s in steps])
+    rz = torch.stack([s[1] for s in steps])
+    n = torch.stack([s[2] for s in steps])
+    gh_n = torch.stack([s[3] for s in steps])
+    r, z = rz[..., :n_h], rz[..., n_h:]
+    a = (1 - z) * (1 - n * n)
+    p_r = gh_n * r * (1 - r)
+    p_z = (h_prev - n) * z * (1 - z)
+    return a, p_r, p_z, r.contiguous(), z.contiguous()
 
 
 class _Rollout(torch.autograd.Function):

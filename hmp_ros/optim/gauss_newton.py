@@ -290,14 +290,18 @@ def _gauss_newton_step(prior: _Prior, lin: _Linearisation, mu: float) -> torch.T
     return d
 
 
-def _linearise(problem: 'MotionProblem', layout: _Layout, z, x) -> _Linearisation:
+def _linearise(problem: 'MotionProblem', layout: _Layout, z, x,
+               prior: Optional[_Prior] = None) -> _Linearisation:
     """One batched forward and backward pass: cost, exact gradient, residual rows.
 
     Row 0 of the batch carries the whole cost (its backward pass gives the
     exact gradient). The other rows give the human-side Jacobian: one row per
     goal coordinate (backward pass) with all channels, one row per parameter
-    (finite differences) with the base's x, y.
+    (finite differences) with the base's x, y. A goal-only problem with its
+    ``prior`` takes the cheaper :func:`_linearise_goal_only`.
     """
+    if prior is not None and _goal_only(problem, layout):
+        return _linearise_goal_only(problem, layout, prior, z)
     w = problem.config.weights
     dtype = problem.dtype
     human = problem.human
@@ -360,6 +364,35 @@ def _linearise(problem: 'MotionProblem', layout: _Layout, z, x) -> _Linearisatio
     u = torch.cat(rows) if rows else torch.zeros(0, layout.n, dtype=torch.float64)
     base_jacobian = None if fd_states is None else fd_states[..., :2]
     return _Linearisation(cost, grad, u, _detached(ev), base_jacobian)
+
+
+def _linearise_goal_only(problem: 'MotionProblem', layout: _Layout, prior: _Prior,
+                         z) -> _Linearisation:
+    """:func:`_linearise` of a goal-only problem (control + goal): the goal rows
+    from one batched pass, one row per goal coordinate, and the gradient from
+    them. The cost is then quadratic in delta but for the goal point, so its
+    gradient is the prior's term plus rows^T r (as :func:`_model_at` forms it):
+    no batch row of its own and no backward pass through the kinematics of
+    every step, only through the goal point's at the last one. The rows' own
+    rollout evaluates the cost (they all hold the same delta)."""
+    human = problem.human
+    dtype = problem.dtype
+    delta = layout.delta(z.detach().to(dtype))
+    n_goal = problem._human_goal.numel()
+    d_batch = delta.unsqueeze(0).repeat(n_goal, 1, 1).requires_grad_(True)
+    states_b = _rollout_with_reference(human, d_batch).to(dtype)
+    with torch.no_grad():
+        ev = _detached(problem.evaluate({'delta': delta}, human_states=states_b[0].detach()))
+    last = human.key_points_fn(states_b[:, -1]).to(dtype)     # (n_goal, 9, 3)
+    idx = torch.arange(n_goal)
+    last[idx, human.goal_index, idx].sum().backward()
+    scale = math.sqrt(2 * problem.config.weights.goal)
+    rows = torch.zeros(n_goal, layout.n, dtype=torch.float64)
+    rows[:, :layout.nz] = (layout.z_rows(d_batch.grad.to(torch.float64)) * scale).reshape(n_goal, -1)
+    model = _model_at(problem, layout, prior, rows, ev, layout.flat(z, None))
+    if model is None:
+        raise _Fallback('non-finite goal rows')
+    return model
 
 
 def _robot_rows(problem: 'MotionProblem', layout: _Layout, ev: Evaluation,
@@ -472,7 +505,10 @@ def goal_rows_at(problem: 'MotionProblem', delta: torch.Tensor,
     if not _goal_only(problem, layout):
         return None
     z = layout.z_from_delta(torch.as_tensor(delta).detach().to(problem.dtype))
-    rows = _linearise(problem, layout, z, None).rows
+    try:
+        rows = _linearise(problem, layout, z, None, _Prior(layout, problem)).rows
+    except _Fallback:
+        return None
     return rows if bool(torch.isfinite(rows).all()) else None
 
 
@@ -590,7 +626,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 t_eval = time.perf_counter() - t0
                 carried = None
             else:
-                lin = _linearise(problem, layout, zz, xx)
+                lin = _linearise(problem, layout, zz, xx, prior)
                 t_lin = time.perf_counter() - t0
                 linearisations += 1
             evaluations += 1

@@ -93,6 +93,28 @@ def test_batched_rollout_gives_the_same_linearisation(shipped, make_history, key
     assert rows.cost_final < 0.05 * rows.cost_initial
 
 
+@pytest.mark.parametrize('base_position_control', [1.0, 1000.0])
+def test_goal_only_linearisation_equals_the_full_one(shipped, make_history, key_points,
+                                                     base_position_control):
+    # A goal-only problem's linearisation skips the cost's own batch row and the
+    # backward pass through every step's kinematics: its gradient, formed from
+    # the goal rows, must be the exact gradient of the full path (autograd
+    # through the whole cost), its rows and cost the same.
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.2, 0.2])
+    cfg = GN.replace(base_position_control=base_position_control)
+    task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
+    problem = MotionProblem(cfg, task, dtype=torch.float32)
+    layout = gn._solve_layout(problem, cfg.solver)
+    z = layout.z_from_delta(torch.as_tensor(
+        np.random.default_rng(1).standard_normal((30, 66)) * 3e-4, dtype=torch.float32))
+    full = gn._linearise(problem, layout, z, None)
+    fast = gn._linearise(problem, layout, z, None, gn._Prior(layout, problem))
+    assert fast.cost == pytest.approx(full.cost, rel=1e-5)
+    torch.testing.assert_close(fast.rows, full.rows, rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(fast.grad, full.grad, rtol=1e-3, atol=1e-3 * float(full.grad.abs().max()))
+    assert float(full.grad.abs().max()) > 1.0
+
+
 def test_secant_steps_lower_the_cost_for_a_rollout_each(shipped, make_history, key_points):
     # One linearisation (a backward pass) each; the secant steps then cost one
     # plain rollout apiece and must bring the cost further down.
