@@ -43,7 +43,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.goal_cycles_side_by_side import cost_ratios  # noqa: E402
+from benchmarks.goal_cycles_side_by_side import cost_ratios, parse_setup  # noqa: E402
 from benchmarks.timing import compare  # noqa: E402
 from hmp_ros import state as state_layout  # noqa: E402
 from hmp_ros.bench import cycles  # noqa: E402
@@ -57,29 +57,6 @@ from hmp_ros.skeleton import KEY_POINT_INDEX  # noqa: E402
 HORIZON = 30
 DEFAULT_SETUPS = ['carried:max_iterations=1'] + \
     [f'exact_{k}:carried_cycles=0,max_iterations={k}' for k in range(1, 5)]
-
-
-def parse_setup(text: str):
-    """``NAME:key=value,...`` -> (name, solver overrides); values are ints, floats or None."""
-    name, _, body = text.partition(':')
-    if not name:
-        raise SystemExit(f'set-up {text!r}: expected NAME:key=value,...')
-    overrides = {}
-    for part in filter(None, body.split(',')):
-        key, sep, value = part.partition('=')
-        if not sep:
-            raise SystemExit(f'set-up {text!r}: {part!r} is not key=value')
-        if value == 'None':
-            overrides[key] = None
-        else:
-            try:
-                overrides[key] = int(value)
-            except ValueError:
-                try:
-                    overrides[key] = float(value)
-                except ValueError:
-                    overrides[key] = value
-    return name, overrides
 
 
 def pass_times(predictor, clip, config) -> dict:

@@ -43,9 +43,6 @@ from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
 
-SETUPS = ('no_preparation', 'prepared', 'speculative', 'every_cycle')
-
-
 def cost_ratios(predictor, runs, reference, known: dict) -> list:
     """Each kept problem's online final cost over its L-BFGS reference's."""
     ratios = []
@@ -57,6 +54,28 @@ def cost_ratios(predictor, runs, reference, known: dict) -> list:
             if known[key] > 0:
                 ratios.append(problem.gn_cost / known[key])
     return ratios
+
+
+def parse_setup(text: str):
+    """``NAME:key=value,...`` -> (name, overrides of :class:`SolverConfig`); values
+    are ints, floats, None or strings."""
+    name, _, body = text.partition(':')
+    if not name:
+        raise SystemExit(f'set-up {text!r}: expected NAME:key=value,...')
+    overrides = {}
+    for part in filter(None, body.split(',')):
+        key, sep, value = part.partition('=')
+        if not sep:
+            raise SystemExit(f'set-up {text!r}: {part!r} is not key=value')
+        for kind in (int, float):
+            try:
+                overrides[key] = kind(value)
+                break
+            except ValueError:
+                continue
+        else:
+            overrides[key] = None if value == 'None' else value
+    return name, overrides
 
 
 def summary(runs) -> dict:
@@ -83,6 +102,9 @@ def main(argv=None) -> int:
     parser.add_argument('--budget', type=float, default=0.025, help='s per solve (0.025)')
     parser.add_argument('--reference-every', type=int, default=0, metavar='N',
                         help='cost_ratio of every N-th cycle against L-BFGS (0: off)')
+    parser.add_argument('--setup', action='append', default=None, metavar='NAME:key=value,...',
+                        help='instead of the four set-ups: solver overrides (repeatable); '
+                             'the key prepare=0 turns the preparation phase off')
     parser.add_argument('--out', type=Path, default=None)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -94,10 +116,15 @@ def main(argv=None) -> int:
     configs = {'no_preparation': (base, False), 'prepared': (base, True),
                'speculative': (base.with_solver(speculative_step=True), True),
                'every_cycle': (base.with_solver(carried_cycles=0), False)}
+    if args.setup:
+        configs = {}
+        for name, overrides in map(parse_setup, args.setup):
+            prepare = bool(overrides.pop('prepare', 1))
+            configs[name] = (base.with_solver(**overrides), prepare)
     cycles.goal_cycles(predictor, clips[:1], base, 5, 30)            # untimed warm-up
-    runs = {name: [] for name in SETUPS}
+    runs = {name: [] for name in configs}
     for n, clip in enumerate(clips):
-        for name in SETUPS:
+        for name in configs:
             config, prepare = configs[name]
             runs[name].append(cycles.goal_cycles(predictor, [clip], config, args.cycles, 30,
                                                  args.reference_every, prepare=prepare))
@@ -132,7 +159,8 @@ def main(argv=None) -> int:
         (args.out / 'README.md').write_text(
             '# Goal cycles side by side\n\n`benchmarks/goal_cycles_side_by_side.py --clips '
             f'{args.clips} --cycles {args.cycles} --budget {args.budget:g} --reference-every '
-            f'{args.reference_every}`: each clip through each set-up in turn, one torch thread, '
+            f'{args.reference_every}' + ''.join(f' --setup {t}' for t in args.setup or []) +
+            '`: each clip through each set-up in turn, one torch thread, '
             'nothing else of the project running.\n\n' + text + '\n')
     return 0
 
