@@ -38,6 +38,32 @@ def main():
     report(f'{args.model.name}: {args.horizon} frames ahead, {args.threads} thread(s); '
            f'real time at 30 Hz needs < 33 ms', medians, 'one person')
 
+    # The decoder's loops compiled by TorchScript (the default) against the same
+    # loops run by Python (hmp_ros/model/fused_decoder.py, _scripted).
+    from hmp_ros.model.fused_decoder import FusedDecoder
+    decoders = {'scripted': predictor.decoder,
+                'python': FusedDecoder(predictor.network, script=False)}
+    rollout = predictor.prepare(history)
+    trials = torch.full((5, args.horizon, 66), 1e-4)
+
+    def decode(decoder, grad):
+        def run():
+            rollout_decoder, predictor.decoder = predictor.decoder, decoder
+            try:
+                if grad:
+                    d = trials[:4].clone().requires_grad_(True)
+                    rollout(d)[:, -1].sum().backward()
+                else:
+                    with torch.no_grad():
+                        rollout(trials)
+            finally:
+                predictor.decoder = rollout_decoder
+        return run
+
+    medians = compare({f'{name}{" fwd+bwd x4" if grad else " rollout x5"}': decode(dec, grad)
+                       for grad in (False, True) for name, dec in decoders.items()}, repeats=21)
+    report('decoder loops: TorchScript against Python', medians, 'python rollout x5')
+
 
 if __name__ == '__main__':
     main()

@@ -217,9 +217,21 @@ def _read_pickle(path: Path):
 
 
 def _is_torch_file(path: Path) -> bool:
+    """Whether ``path`` is a torch file (a zip, or a bare pickle) rather than safetensors.
+
+    A safetensors file starts with its JSON header's length (8 bytes, little
+    endian) and then the header's ``{``; that is checked first, because the
+    length's first bytes can be anything, ``PK`` or 0x80 included (a
+    checkpoint whose metadata happened to be 0x...80 bytes long was once
+    taken for a pickle)."""
     with open(path, 'rb') as f:
-        head = f.read(2)
-    return head == b'PK' or head[:1] == b'\x80'
+        head = f.read(9)
+        size = os.fstat(f.fileno()).st_size
+    if len(head) == 9 and head[8:9] == b'{':
+        length = int.from_bytes(head[:8], 'little')
+        if 8 + length <= size:
+            return False
+    return head[:4] == b'PK\x03\x04' or (head[:1] == b'\x80' and head[1:2] in b'\x02\x03\x04\x05')
 
 
 def _require(cond: bool, path: Path, message: str) -> None:

@@ -31,7 +31,9 @@ and autograd through it gives the gradients with respect to δ.
 
 from __future__ import annotations
 
-from typing import Optional
+import os
+import warnings
+from typing import List, Optional, Tuple
 
 import torch
 
@@ -46,8 +48,10 @@ class FusedDecoder:
     The network's parameters must not change afterwards (call again if they do).
     """
 
-    def __init__(self, network: MotionNetwork):
+    def __init__(self, network: MotionNetwork, script: bool = True):
         gru = network.gru
+        # The loops, compiled by TorchScript unless ``script`` is False (see _scripted).
+        self._forward_fn, self._backward_fn = loops(script)
         self.layers = gru.num_layers
         self.hidden = gru.hidden_size
         self.velocity_skip = bool(network.config.velocity_skip)
@@ -112,111 +116,185 @@ class FusedDecoder:
         return states
 
     def _forward(self, last_state, first_velocity, hidden, horizon, delta, keep: bool):
-        """The rollout loop; with ``keep`` also what the backward pass needs."""
-        n_h = self.hidden
-        h = [hidden[i].contiguous() for i in range(self.layers)]
-        velocity = first_velocity
-        fed = velocity if delta is None else velocity + delta[:, 0]
-        state = last_state + fed
-        fed_list = [fed]
-        saved = []
-        for k in range(1, horizon):
-            x = torch.cat((state, fed), dim=-1)
-            step = []
-            for i in range(self.layers):
-                inp = x if i == 0 else h[i - 1]
-                gi = torch.addmm(self.b_ih[i], inp, self.w_ih_t[i])
-                gh = torch.addmm(self.b_hh[i], h[i], self.w_hh_t[i])
-                rz = torch.sigmoid(gi[:, :2 * n_h] + gh[:, :2 * n_h])
-                gh_n = gh[:, 2 * n_h:]
-                n = torch.tanh(torch.addcmul(gi[:, 2 * n_h:], rz[:, :n_h], gh_n))
-                if keep:
-                    step.append((h[i], rz, n, gh_n))
-                h[i] = torch.lerp(n, h[i], rz[:, n_h:])
-            saved.append(step)
-            if self.velocity_skip:
-                velocity = torch.addmm(self.b_out, h[-1], self.w_out_t) + \
-                    (fed if self.delta_persists else velocity)
-            else:
-                velocity = torch.addmm(self.b_out, h[-1], self.w_out_t)
-            fed = velocity if delta is None else velocity + delta[:, k]
-            state = state + fed
-            fed_list.append(fed)
-        fed_all = torch.stack(fed_list, dim=1)             # (B, T, 66)
-        return last_state[:, None] + torch.cumsum(fed_all, dim=1), saved
+        """The rollout loop (:func:`_forward_loop`); with ``keep`` also what the
+        backward pass needs: per layer, the lists over steps of h_prev, [r, z], n
+        and W_hn h + b_hn."""
+        return self._forward_fn(last_state, first_velocity, hidden, horizon, delta, keep,
+                                self.w_ih_t, self.w_hh_t, self.b_ih, self.b_hh, self.w_out_t,
+                                self.b_out, self.hidden, self.velocity_skip, self.delta_persists)
 
     def _backward(self, grad_states: torch.Tensor, saved) -> torch.Tensor:
-        """d loss / d delta (B, T, 66) from d loss / d states, by reverse-mode through the loop.
-
-        Adjoints: ``g_s`` of the state s_k, ``g_u`` of the fed velocity u_k,
-        ``g_v`` of the network's velocity v_k (s_k = s_{k-1} + u_k; u_k = v_k +
-        delta_k; v_k = h_k W_out^T + b, plus u_{k-1} or v_{k-1} with the skip;
-        step k's GRU input is (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's
-        hidden state.
-
-        A GRU cell's local derivatives do not depend on the adjoints, so they
-        are formed for all steps at once before the loop (:func:`_cell_factors`);
-        the loop then makes nine small operations per cell instead of twenty,
-        which at these sizes is most of the backward pass's time.
-        """
-        n_h = self.hidden
-        horizon = grad_states.shape[1]
-        skip_u = self.velocity_skip and self.delta_persists
-        skip_v = self.velocity_skip and not self.delta_persists
-        factors = [_cell_factors([step[i] for step in saved], n_h) for i in range(self.layers)] \
-            if saved else []
-        w_hh_rz = [w[:2 * n_h] for w in self.w_hh]
-        w_hh_n = [w[2 * n_h:] for w in self.w_hh]
-        grad_delta = torch.empty_like(grad_states)
-        batch = grad_states.shape[0]
-        d_gi = torch.empty(batch, 3 * n_h, dtype=grad_states.dtype, device=grad_states.device)
-        carry_s = torch.zeros_like(grad_states[:, 0])
-        carry_u = torch.zeros_like(carry_s)
-        carry_v = torch.zeros_like(carry_s)
-        carry_h = [None] * self.layers
-        for k in range(horizon - 1, -1, -1):
-            g_s = grad_states[:, k] + carry_s
-            g_u = g_s + carry_u
-            grad_delta[:, k] = g_u
-            if k == 0:
-                break
-            g_v = g_u + carry_v if skip_v else g_u
-            g_next = g_v @ self.w_out      # v_k = h3_k W_out^T + b (+ the skip)
-            for i in range(self.layers - 1, -1, -1):
-                a, p_r, p_z, r, z = (f[k - 1] for f in factors[i])
-                g = g_next if carry_h[i] is None else g_next + carry_h[i]
-                d_an = torch.mul(g, a, out=d_gi[:, 2 * n_h:])
-                torch.mul(d_an, p_r, out=d_gi[:, :n_h])
-                torch.mul(g, p_z, out=d_gi[:, n_h:2 * n_h])
-                h = torch.addmm(g * z, d_gi[:, :2 * n_h], w_hh_rz[i])
-                carry_h[i] = torch.addmm(h, d_an * r, w_hh_n[i])
-                g_next = d_gi @ self.w_ih[i]
-            # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
-            carry_s = g_s + g_next[:, :STATE_DIM]
-            carry_u = g_next[:, STATE_DIM:] + (g_v if skip_u else 0)
-            carry_v = g_v      # read by the step before only with skip_v
-        return grad_delta
+        """d loss / d delta (B, T, 66) from d loss / d states (:func:`_backward_loop`)."""
+        return self._backward_fn(grad_states, saved, self.w_ih, self.w_hh, self.w_out,
+                                 self.hidden, self.velocity_skip, self.delta_persists)
 
 
-def _cell_factors(steps, n_h: int):
-    """One GRU layer's local derivatives at every step, from the forward pass's
-    (h_prev, [r, z], n, W_hn h + b_hn) per step, each (steps, B, H):
+def _forward_loop(last_state: torch.Tensor, first_velocity: torch.Tensor, hidden: torch.Tensor,
+                  horizon: int, delta: Optional[torch.Tensor], keep: bool,
+                  w_ih_t: List[torch.Tensor], w_hh_t: List[torch.Tensor],
+                  b_ih: List[torch.Tensor], b_hh: List[torch.Tensor],
+                  w_out_t: torch.Tensor, b_out: torch.Tensor, n_h: int,
+                  velocity_skip: bool, delta_persists: bool
+                  ) -> Tuple[torch.Tensor, List[List[List[torch.Tensor]]]]:
+    """The rollout: (B, T, 66) states, and with ``keep`` per layer [h_prev, rz, n,
+    gh_n], each a list over steps 1 .. T-1."""
+    layers = len(w_ih_t)
+    h = [hidden[i].contiguous() for i in range(layers)]
+    saved: List[List[List[torch.Tensor]]] = [[[], [], [], []] for _ in range(layers)]
+    velocity = first_velocity
+    fed = velocity
+    if delta is not None:
+        fed = velocity + delta[:, 0]
+    state = last_state + fed
+    fed_list = [fed]
+    for k in range(1, horizon):
+        x = torch.cat((state, fed), dim=-1)
+        for i in range(layers):
+            inp = x if i == 0 else h[i - 1]
+            gi = torch.addmm(b_ih[i], inp, w_ih_t[i])
+            gh = torch.addmm(b_hh[i], h[i], w_hh_t[i])
+            rz = torch.sigmoid(gi[:, :2 * n_h] + gh[:, :2 * n_h])
+            gh_n = gh[:, 2 * n_h:]
+            n = torch.tanh(torch.addcmul(gi[:, 2 * n_h:], rz[:, :n_h], gh_n))
+            if keep:
+                saved[i][0].append(h[i])
+                saved[i][1].append(rz)
+                saved[i][2].append(n)
+                saved[i][3].append(gh_n)
+            h[i] = torch.lerp(n, h[i], rz[:, n_h:])
+        if velocity_skip:
+            if delta_persists:
+                velocity = torch.addmm(b_out, h[layers - 1], w_out_t) + fed
+            else:
+                velocity = torch.addmm(b_out, h[layers - 1], w_out_t) + velocity
+        else:
+            velocity = torch.addmm(b_out, h[layers - 1], w_out_t)
+        fed = velocity
+        if delta is not None:
+            fed = velocity + delta[:, k]
+        state = state + fed
+        fed_list.append(fed)
+    fed_all = torch.stack(fed_list, dim=1)             # (B, T, 66)
+    return last_state[:, None] + torch.cumsum(fed_all, dim=1), saved
 
-    * ``a`` = (1 - z)(1 - n^2): the adjoint g of h' = (1 - z) n + z h_prev
-      gives g a on the candidate's pre-activation;
-    * ``p_r`` = (W_hn h + b_hn) r (1 - r): times that, on r's pre-activation;
-    * ``p_z`` = (h_prev - n) z (1 - z): times g, on z's pre-activation;
-    * ``r``, ``z`` themselves (g z is the adjoint passed straight to h_prev).
+
+def _backward_loop(grad_states: torch.Tensor, saved: List[List[List[torch.Tensor]]],
+                   w_ih: List[torch.Tensor], w_hh: List[torch.Tensor], w_out: torch.Tensor,
+                   n_h: int, velocity_skip: bool, delta_persists: bool) -> torch.Tensor:
+    """d loss / d delta (B, T, 66) from d loss / d states, by reverse-mode through the loop.
+
+    Adjoints: ``g_s`` of the state s_k, ``g_u`` of the fed velocity u_k,
+    ``g_v`` of the network's velocity v_k (s_k = s_{k-1} + u_k; u_k = v_k +
+    delta_k; v_k = h_k W_out^T + b, plus u_{k-1} or v_{k-1} with the skip;
+    step k's GRU input is (s_{k-1}, u_{k-1})), ``carry_h[i]`` of layer i's
+    hidden state.
+
+    A GRU cell's local derivatives do not depend on the adjoints, so they are
+    formed for all steps at once before the loop, from the forward pass's
+    saved (h_prev, [r, z], n, W_hn h + b_hn): ``a`` = (1 - z)(1 - n^2) takes
+    the adjoint g of h' = (1 - z) n + z h_prev to the candidate's
+    pre-activation; ``p_r`` = (W_hn h + b_hn) r (1 - r) takes that on to r's;
+    ``p_z`` = (h_prev - n) z (1 - z) takes g to z's; g z goes straight to
+    h_prev. The loop then makes nine small operations per cell instead of
+    twenty, which at these sizes is most of the backward pass's time.
     """
-    h_prev = torch.stack([s[0] for s in steps])
-    rz = torch.stack([s[1] for s in steps])
-    n = torch.stack([s[2] for s in steps])
-    gh_n = torch.stack([s[3] for s in steps])
-    r, z = rz[..., :n_h], rz[..., n_h:]
-    a = (1 - z) * (1 - n * n)
-    p_r = gh_n * r * (1 - r)
-    p_z = (h_prev - n) * z * (1 - z)
-    return a, p_r, p_z, r.contiguous(), z.contiguous()
+    layers = len(w_ih)
+    horizon = grad_states.shape[1]
+    dim = grad_states.shape[2]        # the state's 66 (a module constant cannot be scripted)
+    skip_u = velocity_skip and delta_persists
+    skip_v = velocity_skip and not delta_persists
+    fa: List[torch.Tensor] = []
+    fr: List[torch.Tensor] = []
+    fz: List[torch.Tensor] = []
+    r_all: List[torch.Tensor] = []
+    z_all: List[torch.Tensor] = []
+    w_hh_rz: List[torch.Tensor] = []
+    w_hh_n: List[torch.Tensor] = []
+    for i in range(layers):
+        w_hh_rz.append(w_hh[i][:2 * n_h])
+        w_hh_n.append(w_hh[i][2 * n_h:])
+        if horizon > 1:
+            h_prev = torch.stack(saved[i][0])
+            rz = torch.stack(saved[i][1])
+            n = torch.stack(saved[i][2])
+            gh_n = torch.stack(saved[i][3])
+            r = rz[:, :, :n_h]
+            z = rz[:, :, n_h:]
+            fa.append((1 - z) * (1 - n * n))
+            fr.append(gh_n * r * (1 - r))
+            fz.append((h_prev - n) * z * (1 - z))
+            r_all.append(r.contiguous())
+            z_all.append(z.contiguous())
+    grad_delta = torch.empty_like(grad_states)
+    d_gi = torch.empty(grad_states.shape[0], 3 * n_h, dtype=grad_states.dtype,
+                       device=grad_states.device)
+    carry_s = torch.zeros_like(grad_states[:, 0])
+    carry_u = torch.zeros_like(carry_s)
+    carry_v = torch.zeros_like(carry_s)
+    carry_h: List[torch.Tensor] = [carry_s for _ in range(layers)]
+    started = [False for _ in range(layers)]
+    for k in range(horizon - 1, -1, -1):
+        g_s = grad_states[:, k] + carry_s
+        g_u = g_s + carry_u
+        grad_delta[:, k] = g_u
+        if k == 0:
+            break
+        g_v = g_u
+        if skip_v:
+            g_v = g_u + carry_v
+        g_next = g_v @ w_out      # v_k = h3_k W_out^T + b (+ the skip)
+        for i in range(layers - 1, -1, -1):
+            g = g_next
+            if started[i]:
+                g = g_next + carry_h[i]
+            d_an = torch.mul(g, fa[i][k - 1], out=d_gi[:, 2 * n_h:])
+            torch.mul(d_an, fr[i][k - 1], out=d_gi[:, :n_h])
+            torch.mul(g, fz[i][k - 1], out=d_gi[:, n_h:2 * n_h])
+            carry = torch.addmm(g * z_all[i][k - 1], d_gi[:, :2 * n_h], w_hh_rz[i])
+            carry_h[i] = torch.addmm(carry, d_an * r_all[i][k - 1], w_hh_n[i])
+            started[i] = True
+            g_next = d_gi @ w_ih[i]
+        # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
+        carry_s = g_s + g_next[:, :dim]
+        carry_u = g_next[:, dim:]
+        if skip_u:
+            carry_u = carry_u + g_v
+        carry_v = g_v      # read by the step before only with skip_v
+    return grad_delta
+
+
+def _scripted(fn):
+    """``fn`` compiled by TorchScript, or ``fn`` itself where that is not possible.
+
+    Why: at batch 1-8 a rollout step is a dozen small operations, and the
+    Python interpreter between them is about a quarter of a rollout's time;
+    TorchScript runs the same loop without it (``benchmarks/bench_predictor.py``
+    has the side-by-side figure). Scripting is deprecated in favour of
+    ``torch.compile``, which here took over a minute to compile per input
+    shape, so its warning is silenced, and any failure (a torch without
+    TorchScript, or ``HMP_NO_TORCHSCRIPT=1`` in the environment) falls back
+    to the same function run by Python, which computes the same values (tested).
+    """
+    if os.environ.get('HMP_NO_TORCHSCRIPT', '') not in ('', '0'):
+        return fn
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            return torch.jit.script(fn)
+    except Exception:     # noqa: BLE001 - any failure to compile means: run it in Python
+        return fn
+
+
+_SCRIPTED = {}
+
+
+def loops(script: bool = True):
+    """(forward, backward) loop functions: scripted once per process, or plain Python."""
+    if not script:
+        return _forward_loop, _backward_loop
+    if not _SCRIPTED:
+        _SCRIPTED['loops'] = (_scripted(_forward_loop), _scripted(_backward_loop))
+    return _SCRIPTED['loops']
 
 
 class _Rollout(torch.autograd.Function):

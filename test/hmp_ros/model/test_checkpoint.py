@@ -189,3 +189,28 @@ def test_optimizer_state_round_trip(tmp_path, tiny_network):
     for a, b in zip(opt.state_dict()['state'].values(), restored.state_dict()['state'].values()):
         for key in ('exp_avg', 'exp_avg_sq', 'step'):
             assert torch.equal(torch.as_tensor(a[key]), torch.as_tensor(b[key]))
+
+
+@pytest.mark.parametrize('first_bytes', [b'\x80', b'PK'])
+def test_a_header_length_that_looks_like_a_torch_file_still_loads(tmp_path, tiny_network,
+                                                                   first_bytes):
+    # safetensors starts with its header's length; when its low bytes happen to
+    # read 0x80 (a pickle's first byte) or 'PK' (a zip's), the file is still
+    # safetensors. The note is grown until the header has such a length.
+    net = tiny_network(hidden=16, layers=2).float()
+    mask = (1 << (8 * len(first_bytes))) - 1
+    want = int.from_bytes(first_bytes, 'little')
+
+    def save(pad):
+        spec = ModelSpec(net.config, net.normalization, training={'note': 'x' * pad})
+        path = save_checkpoint(tmp_path / 'net.safetensors', net, spec)
+        return path, struct.unpack('<Q', path.read_bytes()[:8])[0]
+
+    _, length = save(0)
+    target = length + ((want - length) & mask)
+    for pad in range(max(0, target - length - 16), target - length + 16):
+        path, length_now = save(pad)
+        if length_now & mask == want:
+            break
+    assert path.read_bytes()[:len(first_bytes)] == first_bytes
+    assert load_checkpoint(path).spec.training['note'] == 'x' * pad

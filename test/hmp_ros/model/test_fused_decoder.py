@@ -67,3 +67,30 @@ def test_prepared_rollout_batches_one_history(tmp_path, make_windows):
     assert torch.allclose(rollout.predict(10), predictor.predict(history, 10), atol=1e-12)
     with pytest.raises(ValueError):
         rollout(torch.zeros(10, 65))
+
+
+@pytest.mark.parametrize('velocity_skip,persists', [(False, True), (True, True), (True, False)])
+def test_scripted_loops_equal_the_python_ones(tiny_network, make_windows, velocity_skip, persists):
+    # The rollout and its backward pass run compiled by TorchScript; the same
+    # functions run by Python (the fallback) give the same values and gradients.
+    import torch.jit
+    from hmp_ros.model import fused_decoder
+    forward, backward = fused_decoder.loops(True)
+    assert isinstance(forward, torch.jit.ScriptFunction)
+    assert isinstance(backward, torch.jit.ScriptFunction)
+    net = tiny_network(hidden=16, layers=3, velocity_skip=velocity_skip)
+    net.delta_persists = persists
+    history = torch.as_tensor(make_windows(2, 30, seed=4), dtype=torch.float64)
+    velocities, hidden = net.encode(history)
+    weights = torch.randn(2, 9, 66, dtype=torch.float64)
+    found = []
+    for script in (True, False):
+        fused = FusedDecoder(net, script=script)
+        delta = (0.01 * torch.randn(2, 9, 66, dtype=torch.float64,
+                                    generator=torch.Generator().manual_seed(0))).requires_grad_(True)
+        states = fused.decode(history[:, -1], velocities[:, -1], hidden, 9, delta)
+        (states * weights).sum().backward()
+        found.append((states.detach(), delta.grad))
+    assert torch.allclose(found[0][0], found[1][0], atol=1e-12)
+    assert torch.allclose(found[0][1], found[1][1], atol=1e-10)
+    assert float(found[0][1].abs().max()) > 0
