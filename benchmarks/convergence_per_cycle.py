@@ -73,8 +73,10 @@ def pass_times(predictor, clip, config) -> dict:
     z = layout.z_from_delta(torch.full((HORIZON, 66), 1e-4, dtype=motion.dtype))
     trials = torch.full((7, HORIZON, 66), 1e-4, dtype=motion.dtype)
 
-    def linearise():
-        gauss_newton._linearise(motion, layout, z, None)
+    prior = gauss_newton._Prior(layout, motion)
+
+    def linearise():        # with the prior: the goal-only path the cycles take
+        gauss_newton._linearise(motion, layout, z, None, prior)
 
     def rollout():
         with torch.no_grad():
@@ -116,7 +118,7 @@ def main(argv=None) -> int:
                                  label=name)
         ratios = cost_ratios(predictor, [run], reference, known)
         rows[name] = {
-            'solver': {k: v for k, v in overrides.items()},
+            'solver': dict(overrides),
             'cycles': len(run.cycle_ms), 'problems': len(ratios),
             'cost_ratio': {'p50': float(np.median(ratios)), 'p75': float(np.percentile(ratios, 75)),
                            'p95': float(np.percentile(ratios, 95))},

@@ -231,8 +231,7 @@ def _backward_loop(grad_states: torch.Tensor, saved: List[List[List[torch.Tensor
     carry_s = torch.zeros_like(grad_states[:, 0])
     carry_u = torch.zeros_like(carry_s)
     carry_v = torch.zeros_like(carry_s)
-    carry_h: List[torch.Tensor] = [carry_s for _ in range(layers)]
-    started = [False for _ in range(layers)]
+    carry_h: List[torch.Tensor] = [carry_s for _ in range(layers)]   # none before the last step
     for k in range(horizon - 1, -1, -1):
         g_s = grad_states[:, k] + carry_s
         g_u = g_s + carry_u
@@ -245,14 +244,13 @@ def _backward_loop(grad_states: torch.Tensor, saved: List[List[List[torch.Tensor
         g_next = g_v @ w_out      # v_k = h3_k W_out^T + b (+ the skip)
         for i in range(layers - 1, -1, -1):
             g = g_next
-            if started[i]:
+            if k < horizon - 1:
                 g = g_next + carry_h[i]
             d_an = torch.mul(g, fa[i][k - 1], out=d_gi[:, 2 * n_h:])
             torch.mul(d_an, fr[i][k - 1], out=d_gi[:, :n_h])
             torch.mul(g, fz[i][k - 1], out=d_gi[:, n_h:2 * n_h])
             carry = torch.addmm(g * z_all[i][k - 1], d_gi[:, :2 * n_h], w_hh_rz[i])
             carry_h[i] = torch.addmm(carry, d_an * r_all[i][k - 1], w_hh_n[i])
-            started[i] = True
             g_next = d_gi @ w_ih[i]
         # g_next is now d loss / d x_k, x_k = (s_{k-1}, u_{k-1}).
         carry_s = g_s + g_next[:, :dim]

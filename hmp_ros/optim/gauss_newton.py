@@ -505,11 +505,10 @@ def goal_rows_at(problem: 'MotionProblem', delta: torch.Tensor,
     if not _goal_only(problem, layout):
         return None
     z = layout.z_from_delta(torch.as_tensor(delta).detach().to(problem.dtype))
-    try:
-        rows = _linearise(problem, layout, z, None, _Prior(layout, problem)).rows
+    try:      # non-finite rows raise _Fallback (_model_at)
+        return _linearise_goal_only(problem, layout, _Prior(layout, problem), z).rows
     except _Fallback:
         return None
-    return rows if bool(torch.isfinite(rows).all()) else None
 
 
 def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
