@@ -102,6 +102,18 @@ solver:
   # by as much as the residual near convergence (bench clips: cycles 9 ms faster at
   # the median, goal error 2.6 x as large).
   speculative_step: false
+  # Gauss-Newton, goal-only problems, online: a person's first goal cycle (no warm
+  # start, so no rows to carry) needs an exact linearisation and a trial, about
+  # 1.4 linearisations (31 ms here). 'solve': make them in the cycle, whatever the
+  # budget; 'defer': publish the network's own prediction (optimised false) and
+  # linearise after publication, in the preparation phase, so that the next cycle
+  # starts from those rows; 'auto': defer when wall_time is set and 1.4 x the last
+  # measured linearisation (30 ms until one is) would overrun it. Side by side on
+  # the bench's 12 reaching clips (docs/results/bench/cold_start): 'auto' took the
+  # in-cycle linearisations from 4 % of the cycles to none and the compute per
+  # frame p95 from 58 to 48 ms, but not the cycle p95 (37.0 against 37.5 ms), and
+  # each clip converged a cycle later (goal error p90 51 against 42 mm): 'solve'.
+  cold_start: solve
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

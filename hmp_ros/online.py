@@ -91,7 +91,7 @@ from .kinematics import HumanModel
 from .model.predictor import MotionPredictor, PreparedRollout
 from .optim.config import OptimizationConfig
 from .optim.problem import HumanTask, MotionProblem
-from .optim.solver import WarmStart
+from .optim.solver import SolveResult, WarmStart
 from .scene.primitives import Scene
 from .skeleton import KEY_POINT_INDEX, KEY_POINTS, NUM_ROTATIONS, STATE_DIM, STATE_NAMES
 
@@ -117,6 +117,14 @@ MAX_SET_ASIDE = 3
 # Stamps must be a ROS time (builtin_interfaces/Time: int32 seconds).
 MIN_STAMP_NS = -(2**31) * NS_PER_S
 MAX_STAMP_NS = 2**31 * NS_PER_S - 1
+# SolveResult.status of a cold start left to the preparation phase (solver.cold_start).
+DEFERRED = 'deferred'
+# What a cold goal-only solve costs in linearisations: one, plus a batched trial
+# rollout of about 0.35 of one (measured: 8 against 23 ms on the bench's CPU).
+COLD_SOLVE_LINEARISATIONS = 1.4
+# s: what a linearisation is assumed to take until a preparation phase has measured one
+# (23-28 ms for the shipped model on the bench's CPU).
+LINEARISATION_ESTIMATE_S = 0.03
 
 
 class NotReadyError(RuntimeError):
@@ -339,6 +347,8 @@ class OnlinePredictor:
         self.scene: Optional[Scene] = None
         self._tracks: Dict[str, _Track] = {}
         self._lock = threading.RLock()
+        # s of the newest preparation phase (one exact linearisation), for cold_start 'auto'.
+        self.linearisation_time: Optional[float] = None
 
     @classmethod
     def from_checkpoint(cls, path: Union[str, Path], device: str = 'cpu', **kwargs
@@ -875,6 +885,8 @@ class OnlinePredictor:
             summary = result.summary()
             if result.fell_back:
                 fell_back, reason = True, f'solver fell back: {result.reason}'
+            elif result.status == DEFERRED:
+                reason = result.reason
             elif result.no_progress and states is not None:
                 # The previous cycle's solution, evaluated now: optimised, not improved.
                 optimised, reason = True, f'warm start kept, no step within the budget: ' \
@@ -945,13 +957,67 @@ class OnlinePredictor:
             delta = track.warm.initial(problem.horizon, shift=0)['delta']   # the solution
         from .optim.gauss_newton import goal_rows_at
 
+        started = time.perf_counter()
         rows = goal_rows_at(problem, delta, self.config.solver)
+        if rows is not None:
+            self.linearisation_time = time.perf_counter() - started
         with self._lock:
             if rows is None or track.warm_stamp != stamp:
                 return False
             track.warm.set_goal_rows(rows)
             track.prepared = None      # once per solution
         return True
+
+    def _defers_cold_start(self, problem: MotionProblem) -> bool:
+        """Whether a cold goal-only solve (no warm start, no rows) waits for the
+        preparation phase (``solver.cold_start``; 'auto': when ``wall_time`` is
+        set and :data:`COLD_SOLVE_LINEARISATIONS` linearisations, as last
+        measured (:data:`LINEARISATION_ESTIMATE_S` until one is), would overrun it)."""
+        solver = self.config.solver
+        if solver.cold_start == 'solve' or solver.method != 'gauss_newton' \
+                or solver.carried_cycles <= 0:
+            return False
+        from .optim.gauss_newton import is_goal_only
+        if not is_goal_only(problem, solver):
+            return False
+        if solver.cold_start == 'defer':
+            return True
+        if solver.wall_time is None:
+            return False
+        measured = self.linearisation_time
+        if measured is None:
+            measured = LINEARISATION_ESTIMATE_S
+        return COLD_SOLVE_LINEARISATIONS * measured > solver.wall_time
+
+    def _deferred(self, track: _Track, rollout, task: HumanTask, problem: MotionProblem,
+                  newest: int, goal_index: int, companions: Optional[torch.Tensor]):
+        """:meth:`_solve` of a deferred cold start: the network's own prediction
+        (one rollout, with the companion rows), its cost, and delta = 0 as the
+        warm start whose rows :meth:`prepare` computes after publication."""
+        started = time.perf_counter()
+        horizon, dtype = problem.horizon, self.predictor.dtype
+        zeros = torch.zeros(1, horizon, STATE_DIM, dtype=dtype)
+        with torch.no_grad():
+            if companions is not None:
+                own, task.companion_states = rollout.rollout_with_companions(zeros, companions)
+            else:
+                own = rollout(zeros)
+            states = own[0].detach()
+            task.reference_states = states.clone()
+            ev = problem.evaluate({'delta': zeros[0]}, human_states=states)
+        cost = float(ev.total)
+        points = ev.aux.get('key_points')
+        track.warm.update({'delta': zeros[0]}, None, linearised=False,
+                          goal_track=None if points is None or track.goal is None
+                          else points[:, goal_index, :np.asarray(track.goal).size].detach())
+        track.warm_stamp = newest
+        track.prepared = (newest, problem)
+        result = SolveResult(DEFERRED, 0, 1, time.perf_counter() - started, cost, cost, False,
+                             'cold start deferred: the goal rows are prepared after this cycle, '
+                             'the next one starts from them', {'delta': zeros[0]},
+                             {k: float(v) for k, v in ev.terms.items()})
+        network = states.cpu().to(torch.float64)
+        return None, result, False, network, task.companion_states
 
     def _solve(self, track: _Track, rollout, history: np.ndarray, newest: int, horizon: int,
                scene: Optional[Scene], goal, goal_index: int,
@@ -986,6 +1052,8 @@ class OnlinePredictor:
         rows = None if init is None else \
             track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles)
         point = None if rows is None else track.warm.initial_goal_point()
+        if init is None and self._defers_cold_start(problem):
+            return self._deferred(track, rollout, task, problem, newest, goal_index, companions)
         result = problem.solve(init, goal_rows=rows, goal_point=point)
         if result.fell_back:
             track.warm.reset()

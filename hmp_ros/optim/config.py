@@ -52,6 +52,7 @@ class HumanRobotConfig:
 SOLVER_METHODS = ('gauss_newton', 'lbfgs')
 HUMAN_POINTS = ('rigid', 'full')
 DELTA_CHANNELS = ('all', 'base_xy')
+COLD_START_MODES = ('auto', 'solve', 'defer')
 # How δ passes a network's velocity skip (hmp_ros.model.network).
 DELTA_MODES = ('acceleration', 'velocity')
 
@@ -82,6 +83,10 @@ class SolverConfig:
     speculative_step: bool = False          # goal-only problems, online: the carried step's trials
                                             # from the expected goal point, in the start point's
                                             # rollout (one pass less; less converged)
+    cold_start: str = 'solve'               # goal-only problems, online: a first cycle (no warm
+                                            # start, no rows) 'solve's as any other, or 'defer's its
+                                            # linearisation to after publication; 'auto': defers
+                                            # when it would overrun wall_time (OnlinePredictor)
 
 
 @dataclass(frozen=True)
@@ -211,6 +216,10 @@ def _check(cls, name, value, key):
         if name == 'delta_channels':
             if value not in DELTA_CHANNELS:
                 raise ConfigError(f'{key} must be one of {DELTA_CHANNELS}, got {value!r}')
+            return value
+        if name == 'cold_start':
+            if value not in COLD_START_MODES:
+                raise ConfigError(f'{key} must be one of {COLD_START_MODES}, got {value!r}')
             return value
         if name == 'method':
             if value not in SOLVER_METHODS:

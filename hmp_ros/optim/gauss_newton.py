@@ -491,6 +491,12 @@ def _solve_layout(problem: 'MotionProblem', config: SolverConfig) -> _Layout:
     return _Layout(problem, basis, channels)
 
 
+def is_goal_only(problem: 'MotionProblem', config: SolverConfig = SolverConfig()) -> bool:
+    """Whether a solve of ``problem`` with ``config`` is goal-only (control + one
+    human goal): the problems whose goal rows carry from cycle to cycle."""
+    return _goal_only(problem, _solve_layout(problem, config))
+
+
 def goal_rows_at(problem: 'MotionProblem', delta: torch.Tensor,
                  config: SolverConfig = SolverConfig()) -> Optional[torch.Tensor]:
     """The exact goal rows at ``delta`` (one batched forward and backward pass)

@@ -39,6 +39,7 @@ class Evaluation:
 @dataclass
 class SolveResult:
     status: str            # converged | stalled | max_iterations | max_evaluations | time_budget | fallback
+                           # (| deferred: an online cold start left to the preparation phase)
     iterations: int
     evaluations: int
     wall_time: float       # seconds, the whole call

@@ -221,7 +221,8 @@ def test_a_carried_model_that_fails_keeps_the_warm_start_and_is_dropped(network,
     # rows; made to point the wrong way, their step fails. The previous solution,
     # evaluated on the new frame, is published (not the network's prediction), and
     # the next cycle linearises afresh.
-    online = OnlinePredictor(network, horizon=30, config=config(wall_time=1e-6), optimise=True)
+    online = OnlinePredictor(network, horizon=30, config=config(wall_time=1e-6, cold_start='solve'),
+                             optimise=True)
     fill(online, motion, 40)
     plain = online.step()
     goal = plain.key_points[-1, RWRIST] + np.array([0.25, -0.15, 0.2])
@@ -459,3 +460,65 @@ def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, 
     assert run(prepare=False) == [1, 0, 1, 0]
     # ... unless the preparation phase did it between the cycles.
     assert run(prepare=True) == [1, 0, 0, 0]
+
+
+def _first_goal_cycles(network, motion, cycles, **solver):
+    """A person's first ``cycles`` goal cycles (the preparation phase after each):
+    (the plain prediction before the goal, the cycles, preparations run)."""
+    online = OnlinePredictor(network, horizon=30, config=config(max_iterations=1, **solver),
+                             optimise=True)
+    fill(online, motion, 40)
+    plain = online.step()
+    online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.1, -0.05, 0.1]), 'rWrist')
+    out, prepared = [], []
+    for k in range(cycles):
+        if k:
+            fill(online, motion, 1, start=39 + k)
+        out.append(online.step())
+        prepared.append(online.prepare())
+    return online, plain, out, prepared
+
+
+def test_a_deferred_cold_start_publishes_the_network_and_prepares_the_next_cycle(network, motion):
+    """cold_start 'defer': a first goal cycle (no warm start, no rows to carry)
+    publishes the network's own prediction, not optimised, and its linearisation
+    runs in the preparation phase; the next cycle steps from those rows."""
+    online, plain, (first, second, third), prepared = _first_goal_cycles(
+        network, motion, 3, cold_start='defer')
+    assert not first.optimised and not first.fell_back and 'deferred' in first.reason
+    assert first.solver['status'] == 'deferred' and first.solver['linearisations'] == 0
+    np.testing.assert_allclose(first.states_urdf, first.network_states_urdf, atol=1e-9)
+    np.testing.assert_allclose(first.states_urdf, plain.states_urdf, atol=1e-5)   # one frame apart
+    # The cost reported is that of what was published (delta = 0).
+    assert first.solver['cost_final'] == first.solver['cost_initial'] > 0
+    assert prepared[0] and online.linearisation_time > 0
+    assert second.optimised and second.warm_started
+    assert second.solver['linearisations'] == 0 and second.solver['iterations'] == 1
+    assert second.goal_error < 0.5 * first.goal_error, (first.goal_error, second.goal_error)
+    assert third.optimised and third.goal_error < first.goal_error
+
+
+def test_cold_start_solve_and_auto(network, motion):
+    """'solve' linearises in the first cycle; 'auto' does so when the budget
+    allows 1.4 linearisations (none measured yet: the 30 ms estimate), and
+    defers when it does not."""
+    _, _, (first,), _ = _first_goal_cycles(network, motion, 1, cold_start='solve', wall_time=1e-6)
+    assert first.optimised and first.solver['linearisations'] == 1
+    _, _, (first,), _ = _first_goal_cycles(network, motion, 1, cold_start='auto', wall_time=3.0)
+    assert first.optimised and first.solver['linearisations'] == 1
+    _, _, (first,), _ = _first_goal_cycles(network, motion, 1, cold_start='auto', wall_time=None)
+    assert first.optimised
+    online, _, (first,), _ = _first_goal_cycles(network, motion, 1, cold_start='auto',
+                                                wall_time=0.02)
+    assert first.solver['status'] == 'deferred'
+    # With a measured linearisation inside the budget, a new person's cold start solves.
+    online.linearisation_time = 0.001
+    fill(online, motion, 40, person='other')
+    online.set_goal(first.key_points[-1, RWRIST], 'rWrist', person='other')
+    assert online.step(person='other').solver['linearisations'] == 1
+
+
+def test_cold_start_is_validated():
+    from hmp_ros.optim.config import ConfigError
+    with pytest.raises(ConfigError, match='cold_start'):
+        OptimizationConfig.from_dict({'solver': {'cold_start': 'later'}})
