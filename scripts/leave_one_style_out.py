@@ -5,6 +5,7 @@
     scripts/leave_one_style_out.py --config full=all --steps 400 --style elderly
     scripts/leave_one_style_out.py --config fullskip=all+skip     # + --velocity-skip
     scripts/leave_one_style_out.py --config small=mirror,scale,warp,noise0.2+skip  # noise x 0.2
+    scripts/leave_one_style_out.py --config half=mirror,scale,warp,noise@0.5+skip  # on half the windows
 
 Each fold trains ``hmp train --hold-out-style STYLE`` for the same number of
 steps (so configurations compare at equal length), then forecasts the held-out
@@ -49,13 +50,15 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
     last = last_checkpoint_path(out)
     skip = augment.endswith('+skip')
     augment = augment[:-len('+skip')] if skip else augment
-    # 'noise0.2' in the list: the input noise at 0.2 x its default sigmas.
-    items, noise_scale = [], None
+    # 'noise0.2' in the list: the input noise at 0.2 x its default sigmas;
+    # 'noise@0.5' (or 'noise0.2@0.5'): on half the windows, the others clean.
+    items, noise_scale, noise_fraction = [], None, None
     for item in augment.split(','):
-        match = re.fullmatch(r'noise([0-9.]+)', item.strip())
+        match = re.fullmatch(r'noise([0-9.]*)(?:@([0-9.]+))?', item.strip())
         if match:
             items.append('noise')
-            noise_scale = match.group(1)
+            noise_scale = match.group(1) or None
+            noise_fraction = match.group(2)
         else:
             items.append(item)
     augment = ','.join(items)
@@ -71,6 +74,8 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
         command.append('--velocity-skip')
     if noise_scale is not None:
         command += ['--noise-scale', noise_scale]
+    if noise_fraction is not None:
+        command += ['--noise-fraction', noise_fraction]
     if last.exists():
         command += ['--resume', str(last)]
     print(f'[{name}/{style}] training {args.steps} steps'

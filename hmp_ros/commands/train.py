@@ -61,6 +61,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     opt.add_argument('--noise-scale', type=float, default=1.0, metavar='S',
                      help='with --augment noise: the input noise, S times the default sigmas '
                           '(2 mm base, 0.005 rad rotations; 1)')
+    opt.add_argument('--noise-fraction', type=float, default=1.0, metavar='F',
+                     help='with --augment noise: the share of windows given the noise, the '
+                          'rest clean (1)')
     opt.add_argument('--max-steps', type=int, default=None,
                      help='stop after this many optimiser steps in all (equal-length runs)')
     opt.add_argument('--seed', type=int, default=0, help='seed of weights and batches (0)')
@@ -104,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
             position_weight=args.position_weight, grad_clip=args.grad_clip or None,
             workers=args.workers, resume=args.resume, progress=not args.no_progress,
             augment=parse_augmentations(args.augment), noise_scale=args.noise_scale,
+            noise_fraction=args.noise_fraction,
             max_steps=args.max_steps)
         if args.stride < 1:
             raise ValueError(f'invalid stride: {args.stride}')

@@ -69,6 +69,7 @@ class TrainConfig:
     stats_windows: int = 8192
     augment: Tuple[str, ...] = ()
     noise_scale: float = 1.0            # the input noise's sigmas, times the defaults
+    noise_fraction: float = 1.0         # share of the windows given the noise (the rest clean)
     max_steps: Optional[int] = None
 
     def __post_init__(self):
@@ -78,7 +79,8 @@ class TrainConfig:
                   'observed': self.observed >= 2, 'predicted': self.predicted >= 1,
                   'val_every': self.val_every >= 1, 'workers': self.workers >= 0,
                   'position_weight': self.position_weight >= 0,
-                  'noise_scale': self.noise_scale > 0 and math.isfinite(self.noise_scale)}
+                  'noise_scale': self.noise_scale > 0 and math.isfinite(self.noise_scale),
+                  'noise_fraction': 0 < self.noise_fraction <= 1}
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f'invalid {name}: {getattr(self, name)!r}')
@@ -148,9 +150,10 @@ class _EpochBatches(Dataset):
 
     def __init__(self, windows: np.ndarray, batches: List[List[int]], seed: int,
                  epoch: int, rank: int, start: int, length: int = 0,
-                 augment: Sequence[str] = (), observed: int = 0, noise_scale: float = 1.0):
+                 augment: Sequence[str] = (), observed: int = 0, noise_scale: float = 1.0,
+                 noise_fraction: float = 1.0):
         self.windows, self.batches = windows, batches
-        self.noise_scale = noise_scale
+        self.noise_scale, self.noise_fraction = noise_scale, noise_fraction
         self.seed, self.epoch, self.rank, self.start = seed, epoch, rank, start
         self.length = length or windows.shape[1]
         self.augment, self.observed = tuple(augment), observed
@@ -166,9 +169,21 @@ class _EpochBatches(Dataset):
         if 'noise' not in self.augment:
             return clean, clean
         noisy = batch.copy()
-        noisy[:, :self.observed] += input_noise(noisy[:, :self.observed].shape, rng,
-                                                self.noise_scale)
+        noise = input_noise(noisy[:, :self.observed].shape, rng, self.noise_scale)
+        if self.noise_fraction < 1:
+            # Clean windows among noisy ones: the network can tell a clean history
+            # (mocap) from a jittery one (a tracker) and need not smooth the former.
+            noise[rng.random(len(batch)) >= self.noise_fraction] = 0
+        noisy[:, :self.observed] += noise
         return clean, torch.from_numpy(noisy.astype(np.float32))
+
+
+def _noise_label(config: 'TrainConfig') -> str:
+    """'noise', with its scale and the share of windows it is on where not 1."""
+    label = 'noise' if config.noise_scale == 1 else f'noise x {config.noise_scale:g}'
+    if config.noise_fraction < 1:
+        label += f' on {config.noise_fraction:g} of the windows'
+    return label
 
 
 def epoch_batches(num_windows: int, batch: int, seed: int, epoch: int,
@@ -300,8 +315,7 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             'seed': config.seed, 'position_weight': config.position_weight,
             'grad_clip': config.grad_clip,
             'augmentation': ', '.join(('random rotation about Z (uniform)',) + tuple(
-                f'noise x {config.noise_scale:g}' if a == 'noise' and config.noise_scale != 1
-                else a for a in config.augment)),
+                _noise_label(config) if a == 'noise' else a for a in config.augment)),
             'train_windows': int(len(train_windows)),
             'val_windows': int(0 if val_windows is None else len(val_windows)),
             'training_time_s': round(elapsed_before + time.monotonic() - started, 1),
@@ -362,7 +376,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
         while epoch < config.epochs and not stopped:
             batches = epoch_batches(len(train_windows), config.batch, config.seed, epoch, ctx)
             data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch,
-                                 length, config.augment, config.observed, config.noise_scale)
+                                 length, config.augment, config.observed, config.noise_scale,
+                                 config.noise_fraction)
             loader = DataLoader(data, batch_size=None, shuffle=False,
                                 num_workers=config.workers,
                                 persistent_workers=False)

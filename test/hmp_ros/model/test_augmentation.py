@@ -112,3 +112,24 @@ def test_batches_carry_the_scaled_input_noise_on_the_observed_frames_only(make_w
     assert diff[:, :30, 3:].std() == pytest.approx(0.001, rel=0.05)
     with pytest.raises(ValueError, match='noise_scale'):
         TrainConfig(out='model.safetensors', noise_scale=0.0)
+
+
+def test_a_noise_fraction_leaves_the_other_windows_clean(make_windows):
+    from hmp_ros.model.training import TrainConfig, _EpochBatches
+
+    windows = canonical_windows(make_windows(64, 60))
+
+    def noisy_windows(fraction):
+        data = _EpochBatches(windows, [list(range(64))], seed=0, epoch=0, rank=0, start=0,
+                             length=60, augment=('noise',), observed=30, noise_fraction=fraction)
+        clean, noisy = data[0]
+        return (noisy - clean).abs().amax(dim=(1, 2)).numpy() > 0, clean
+
+    every, clean_all = noisy_windows(1.0)
+    half, clean_half = noisy_windows(0.5)
+    assert every.all()
+    assert 16 <= half.sum() <= 48, half.sum()       # about half, binomial(64, 0.5)
+    torch.testing.assert_close(clean_half, clean_all)   # the same windows, the same noise draw
+    for bad in (0.0, 1.5, float('nan')):
+        with pytest.raises(ValueError, match='noise_fraction'):
+            TrainConfig(out='model.safetensors', noise_fraction=bad)
