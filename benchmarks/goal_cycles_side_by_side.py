@@ -58,7 +58,7 @@ def cost_ratios(predictor, runs, reference, known: dict) -> list:
 
 def parse_setup(text: str):
     """``NAME:key=value,...`` -> (name, overrides of :class:`SolverConfig`); values
-    are ints, floats, None or strings."""
+    are true / false, ints, floats, None or strings."""
     name, _, body = text.partition(':')
     if not name:
         raise SystemExit(f'set-up {text!r}: expected NAME:key=value,...')
@@ -67,6 +67,9 @@ def parse_setup(text: str):
         key, sep, value = part.partition('=')
         if not sep:
             raise SystemExit(f'set-up {text!r}: {part!r} is not key=value')
+        if value.lower() in ('true', 'false'):
+            overrides[key] = value.lower() == 'true'
+            continue
         for kind in (int, float):
             try:
                 overrides[key] = kind(value)
