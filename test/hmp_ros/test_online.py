@@ -522,3 +522,29 @@ def test_cold_start_is_validated():
     from hmp_ros.optim.config import ConfigError
     with pytest.raises(ConfigError, match='cold_start'):
         OptimizationConfig.from_dict({'solver': {'cold_start': 'later'}})
+
+
+def test_a_deferred_cold_start_answers_late_frames_in_its_rollout(network, motion):
+    """A deferred first goal cycle owed earlier frames: their answers ride in its
+    one rollout (the cycle's predict_time) and equal predict_many's."""
+    pair = []
+    for _ in range(2):
+        online = OnlinePredictor(network, horizon=30, config=config(cold_start='defer'),
+                                 optimise=True)
+        fill(online, motion, 43)
+        online.set_goal(np.array([0.5, -0.3, 1.2]), 'rWrist')
+        pair.append(online)
+    a, b = pair
+    newest = a.last_stamp()
+    late = [newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)]
+    expected = a.predict_many(late)
+    prediction, answers = b.step_with_late(None, late)
+    assert prediction.solver['status'] == 'deferred' and not prediction.optimised
+    assert [p.last_stamp_ns for p in answers] == late
+    for got, want in zip(answers, expected):
+        np.testing.assert_allclose(got.states_urdf, want.states_urdf, atol=1e-5)
+        assert got.reason == want.reason
+        assert got.predict_time == prediction.predict_time     # no pass of their own
+    # The deferred cycle's own prediction is the network's, as a cycle without a goal gives.
+    b.set_goal(None)
+    np.testing.assert_allclose(b.step().states_urdf, prediction.states_urdf, atol=1e-5)
