@@ -91,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
     from ..model import distributed
     from ..model.augmentation import parse_augmentations, source_length
     from ..model.checkpoint import CheckpointError, load_checkpoint
-    from ..model.training import (TrainConfig, last_checkpoint_path, prepare_windows,
-                                  split_validation, train)
+    from ..model.training import (TrainConfig, augmentation_label, last_checkpoint_path,
+                                  prepare_windows, split_validation, train)
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -167,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
                   f'{len(val)} validation files ({len(val_w)} windows); '
                   f'contents {", ".join(contents)}; '
                   + (f'held-out styles {", ".join(args.hold_out_style)}; ' if args.hold_out_style else '')
-                  + f'augmentation {", ".join(("rotation",) + config.augment)}; device {ctx.device}, '
+                  + f'augmentation {augmentation_label(config)}; device {ctx.device}, '
                   f'{ctx.world_size} process(es)', file=sys.stderr, flush=True)
         info = {
             'data': [str(p) for p in args.data],

@@ -178,6 +178,12 @@ class _EpochBatches(Dataset):
         return clean, torch.from_numpy(noisy.astype(np.float32))
 
 
+def augmentation_label(config: 'TrainConfig', rotation: str = 'rotation') -> str:
+    """The augmentations of ``config``, the noise with its scale and share."""
+    return ', '.join((rotation,) + tuple(_noise_label(config) if a == 'noise' else a
+                                         for a in config.augment))
+
+
 def _noise_label(config: 'TrainConfig') -> str:
     """'noise', with its scale and the share of windows it is on where not 1."""
     label = 'noise' if config.noise_scale == 1 else f'noise x {config.noise_scale:g}'
@@ -314,8 +320,7 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             'world_size': ctx.world_size, 'lr': config.lr, 'optimizer': 'Adam',
             'seed': config.seed, 'position_weight': config.position_weight,
             'grad_clip': config.grad_clip,
-            'augmentation': ', '.join(('random rotation about Z (uniform)',) + tuple(
-                _noise_label(config) if a == 'noise' else a for a in config.augment)),
+            'augmentation': augmentation_label(config, 'random rotation about Z (uniform)'),
             'train_windows': int(len(train_windows)),
             'val_windows': int(0 if val_windows is None else len(val_windows)),
             'training_time_s': round(elapsed_before + time.monotonic() - started, 1),

@@ -133,3 +133,7 @@ def test_a_noise_fraction_leaves_the_other_windows_clean(make_windows):
     for bad in (0.0, 1.5, float('nan')):
         with pytest.raises(ValueError, match='noise_fraction'):
             TrainConfig(out='model.safetensors', noise_fraction=bad)
+    from hmp_ros.model.training import augmentation_label
+    label = augmentation_label(TrainConfig(out='m.safetensors', augment=('mirror', 'noise'),
+                                           noise_scale=0.2, noise_fraction=0.5))
+    assert label == 'rotation, mirror, noise x 0.2 on 0.5 of the windows'
