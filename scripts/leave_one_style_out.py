@@ -6,6 +6,7 @@
     scripts/leave_one_style_out.py --config fullskip=all+skip     # + --velocity-skip
     scripts/leave_one_style_out.py --config small=mirror,scale,warp,noise0.2+skip  # noise x 0.2
     scripts/leave_one_style_out.py --config half=mirror,scale,warp,noise@0.5+skip  # on half the windows
+    scripts/leave_one_style_out.py --config h128=all+skip+3x128   # a 3 x 128 network (default 3 x 256)
 
 Each fold trains ``hmp train --hold-out-style STYLE`` for the same number of
 steps (so configurations compare at equal length), then forecasts the held-out
@@ -32,6 +33,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -46,10 +48,28 @@ DEFAULT_CONFIGS = ('rotation=none', 'full=all')
 SAVE_EVERY = 1000
 
 
+DEFAULT_NETWORK = (3, 256)     # layers, hidden: the shipped model's
+
+
+def parse_augment(spec: str) -> Tuple[str, bool, Tuple[int, int]]:
+    """'all+skip+3x128' -> ('all', True, (3, 128)): the --augment list, then
+    '+skip' (--velocity-skip) and '+LxH' (layers x hidden) in any order."""
+    augment, *options = spec.split('+')
+    skip, network = False, DEFAULT_NETWORK
+    for option in options:
+        size = re.fullmatch(r'([1-9][0-9]*)x([1-9][0-9]*)', option)
+        if option == 'skip':
+            skip = True
+        elif size:
+            network = (int(size.group(1)), int(size.group(2)))
+        else:
+            raise ValueError(f"{spec!r}: unknown option {option!r} (skip or LAYERSxHIDDEN)")
+    return augment, skip, network
+
+
 def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
     last = last_checkpoint_path(out)
-    skip = augment.endswith('+skip')
-    augment = augment[:-len('+skip')] if skip else augment
+    augment, skip, (layers, hidden) = parse_augment(augment)
     # 'noise0.2' in the list: the input noise at 0.2 x its default sigmas;
     # 'noise@0.5' (or 'noise0.2@0.5'): on half the windows, the others clean.
     items, noise_scale, noise_fraction = [], None, None
@@ -64,7 +84,7 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
     augment = ','.join(items)
     command = [sys.executable, '-m', 'hmp_ros.cli', 'train', '--data', str(args.data),
                '--out', str(out), '--hold-out-style', style, '--augment', augment,
-               '--max-steps', str(args.steps), '--hidden', '256', '--layers', '3',
+               '--max-steps', str(args.steps), '--hidden', str(hidden), '--layers', str(layers),
                '--batch', '64', '--lr', '1e-3', '--epochs', '1000', '--still-start',
                # A checkpoint (and validation) every SAVE_EVERY steps: a long fold
                # cut off by the end of a session resumes from its last one.
@@ -147,8 +167,9 @@ def summary(results_dir: Path) -> str:
         if not folds:
             continue
         meta = folds[0].get('fold', {})
+        layers, hidden = meta.get('network', DEFAULT_NETWORK)
         lines += [f'## `{config_dir.name}` (augmentation: {meta.get("augment")}, '
-                  f'{meta.get("steps")} steps)', '',
+                  f'{meta.get("steps")} steps, network {layers} x {hidden})', '',
                   '| held-out style | windows | net / zero vel. at 1 s | net / const. vel. at 1 s '
                   '| below const. vel. at every horizon | first frame: net / const. vel. '
                   '| reaching: goal / net at 1 s | reaching: net / zero vel. at 1 s |',
@@ -188,6 +209,11 @@ def main() -> int:
     configs = [c.split('=', 1) for c in (args.config or DEFAULT_CONFIGS)]
     if any(len(c) != 2 for c in configs):
         parser.error('--config takes NAME=AUGMENT, e.g. full=all')
+    for _, augment in configs:
+        try:
+            parse_augment(augment)
+        except ValueError as error:
+            parser.error(str(error))
     styles = args.style or sorted({dataset.style_of(m.name)
                                    for m in dataset.load_motions([args.data], split='train')})
     for style in styles:          # style-major: each style's configurations side by side
@@ -202,6 +228,7 @@ def main() -> int:
                 train_fold(args, name, augment, style, out)
                 result = score_fold(args, style, last_checkpoint_path(out))
                 result['fold'] = {'config': name, 'augment': augment, 'steps': args.steps,
+                                  'network': list(parse_augment(augment)[2]),
                                   'threads': args.threads,
                                   'wall_s': round(time.monotonic() - started, 1)}
                 _write_json(target, result)

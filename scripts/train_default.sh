@@ -27,12 +27,17 @@ STEPS=${STEPS:-8000}      # the shipped checkpoint: step 8000, the lowest valida
 THREADS=${THREADS:-2}     # torch threads; batches do not depend on it
 AUGMENT=${AUGMENT:-all}   # mirror,scale,warp: the candidate without input noise (model card)
 NOISE_FRACTION=${NOISE_FRACTION:-1}   # share of windows given the input noise (the model card's half8000: 0.5)
+HIDDEN=${HIDDEN:-256}     # GRU units per layer
+LAYERS=${LAYERS:-3}
+SHIP_TO=${SHIP_TO:-models/hmp_default.safetensors}   # where the best checkpoint is copied ('' : nowhere)
 mkdir -p "$RUN_DIR"
 
 "$PYTHON" -m hmp_ros.cli train --data "$HMP_DATA" --out "$RUN_DIR/hmp_default.safetensors" \
-    --hidden 256 --layers 3 --velocity-skip --batch 64 --lr 1e-3 --epochs 100 \
+    --hidden "$HIDDEN" --layers "$LAYERS" --velocity-skip --batch 64 --lr 1e-3 --epochs 100 \
     --val-fraction 0.1 --val-every 500 --seed 0 --device cpu --threads "$THREADS" --no-progress \
     --still-start --augment "$AUGMENT" --noise-fraction "$NOISE_FRACTION" --max-steps "$STEPS"
 
-cp "$RUN_DIR/hmp_default.safetensors" models/hmp_default.safetensors
-echo "shipped: models/hmp_default.safetensors"
+if [ -n "$SHIP_TO" ]; then
+    cp "$RUN_DIR/hmp_default.safetensors" "$SHIP_TO"
+    echo "shipped: $SHIP_TO"
+fi
