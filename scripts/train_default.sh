@@ -29,7 +29,7 @@ AUGMENT=${AUGMENT:-all}   # mirror,scale,warp: the candidate without input noise
 NOISE_FRACTION=${NOISE_FRACTION:-1}   # share of windows given the input noise (the model card's half8000: 0.5)
 HIDDEN=${HIDDEN:-256}     # GRU units per layer
 LAYERS=${LAYERS:-3}
-SHIP_TO=${SHIP_TO:-models/hmp_default.safetensors}   # where the best checkpoint is copied ('' : nowhere)
+SHIP_TO=${SHIP_TO-models/hmp_default.safetensors}    # where the best checkpoint is copied (SHIP_TO= : nowhere)
 mkdir -p "$RUN_DIR"
 
 "$PYTHON" -m hmp_ros.cli train --data "$HMP_DATA" --out "$RUN_DIR/hmp_default.safetensors" \
