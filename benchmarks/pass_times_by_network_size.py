@@ -19,7 +19,6 @@ enough is for the leave-one-style-out folds to say.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import re
@@ -33,7 +32,6 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.convergence_per_cycle import pass_times  # noqa: E402
 from hmp_ros.bench import data as bench_data  # noqa: E402
-from hmp_ros.model.network import NetworkConfig  # noqa: E402
 from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
@@ -48,18 +46,6 @@ def parse_sizes(text: str):
             raise ValueError(f'{item!r}: a size is LAYERSxHIDDEN, e.g. 3x256')
         sizes.append((int(match.group(1)), int(match.group(2))))
     return sizes
-
-
-def random_predictor(shipped: MotionPredictor, layers: int, hidden: int) -> MotionPredictor:
-    spec = dataclasses.replace(shipped.spec, network=NetworkConfig(
-        hidden=hidden, layers=layers, velocity_skip=shipped.spec.network.velocity_skip))
-    state = torch.random.get_rng_state()
-    torch.manual_seed(0)
-    try:
-        network = spec.build()
-    finally:
-        torch.random.set_rng_state(state)
-    return MotionPredictor(network, spec, device='cpu', dtype=shipped.dtype)
 
 
 def main(argv=None) -> int:
@@ -82,7 +68,8 @@ def main(argv=None) -> int:
     shipped = MotionPredictor.from_checkpoint(args.model)
     clip = bench_data.reaching_clips(args.data, 1, shipped.rate)[0]
     config = OptimizationConfig.default()
-    predictors = {f'{l}x{h}': random_predictor(shipped, l, h) for l, h in sizes}
+    predictors = {f'{l}x{h}': MotionPredictor.randomly_initialised(shipped, h, l)
+                  for l, h in sizes}
     load_start = os.getloadavg()
     rounds = {name: [] for name in predictors}
     for r in range(args.rounds):       # rounds interleave the sizes against machine drift

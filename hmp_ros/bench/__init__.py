@@ -201,21 +201,10 @@ def _warm_up(predictor, clip, config, robot) -> None:
 
 
 def _paper_predictor(predictor):
-    import torch
-
-    from ..model.network import NetworkConfig
     from ..model.predictor import MotionPredictor
 
     hidden, layers = PAPER_NETWORK
-    spec = dataclasses.replace(predictor.spec, network=NetworkConfig(
-        hidden=hidden, layers=layers, velocity_skip=predictor.spec.network.velocity_skip))
-    state = torch.random.get_rng_state()
-    torch.manual_seed(0)
-    try:
-        network = spec.build()
-    finally:
-        torch.random.set_rng_state(state)
-    return MotionPredictor(network, spec, device='cpu', dtype=predictor.dtype)
+    return MotionPredictor.randomly_initialised(predictor, hidden, layers, seed=0)
 
 
 def _clean(value):

@@ -61,6 +61,26 @@ class MotionPredictor:
         checkpoint: Checkpoint = load_checkpoint(path)
         return cls(checkpoint.network(), checkpoint.spec, device, dtype, checkpoint.path)
 
+    @classmethod
+    def randomly_initialised(cls, like: 'MotionPredictor', hidden: int, layers: int,
+                             seed: int = 0) -> 'MotionPredictor':
+        """A ``layers`` x ``hidden`` network with random weights (``seed``) and the
+        rest of ``like``'s specification (normalisation, rate, lengths): for
+        timing a size without training it. The global RNG is left as it was."""
+        import dataclasses
+
+        from .network import NetworkConfig
+
+        spec = dataclasses.replace(like.spec, network=NetworkConfig(
+            hidden=hidden, layers=layers, velocity_skip=like.spec.network.velocity_skip))
+        state = torch.random.get_rng_state()
+        torch.manual_seed(seed)
+        try:
+            network = spec.build()
+        finally:
+            torch.random.set_rng_state(state)
+        return cls(network, spec, device=like.device, dtype=like.dtype)
+
     # -- properties -------------------------------------------------------
     def use_delta_mode(self, mode: str) -> None:
         """How δ passes the network's velocity skip: 'acceleration' (the paper's

@@ -132,3 +132,20 @@ def test_companion_rows_ride_in_a_delta_pass(predictor, make_windows):
         rollout.rollout_with_companions(delta, others[:3])
     with pytest.raises(ValueError, match='multiple'):
         predictor.prepare(history[0]).rollout_with_companions(delta, others)
+
+
+def test_randomly_initialised_keeps_the_spec_and_the_rng(predictor, make_windows):
+    torch.manual_seed(123)
+    expected_next = torch.rand(3)
+    torch.manual_seed(123)
+    other = MotionPredictor.randomly_initialised(predictor, hidden=12, layers=2, seed=5)
+    assert torch.equal(torch.rand(3), expected_next)        # the caller's RNG untouched
+    assert (other.spec.network.hidden, other.spec.network.layers) == (12, 2)
+    assert other.spec.network.velocity_skip == predictor.spec.network.velocity_skip
+    assert other.spec.normalization is predictor.spec.normalization
+    assert other.dtype == predictor.dtype and other.observed == predictor.observed
+    again = MotionPredictor.randomly_initialised(predictor, hidden=12, layers=2, seed=5)
+    history = make_windows(1, 30)
+    assert torch.equal(other.predict(history, 10), again.predict(history, 10))
+    third = MotionPredictor.randomly_initialised(predictor, hidden=12, layers=2, seed=6)
+    assert not torch.equal(other.predict(history, 10), third.predict(history, 10))
