@@ -989,8 +989,20 @@ class OnlinePredictor:
             measured = LINEARISATION_ESTIMATE_S
         return COLD_SOLVE_LINEARISATIONS * measured > solver.wall_time
 
+    @staticmethod
+    def _keep_warm(track: _Track, problem: MotionProblem, newest: int, variables, goal_rows,
+                   linearised: bool, points: Optional[torch.Tensor], goal_index: int, goal) -> None:
+        """A cycle's solution as the next cycle's warm start (with its goal point's
+        track over the horizon), and as the preparation phase's next problem."""
+        dims = 0 if goal is None else np.asarray(goal).size
+        track.warm.update(variables, goal_rows, linearised,
+                          None if points is None or not dims
+                          else points[:, goal_index, :dims].detach())
+        track.warm_stamp = newest
+        track.prepared = (newest, problem)
+
     def _deferred(self, track: _Track, rollout, task: HumanTask, problem: MotionProblem,
-                  newest: int, goal_index: int, companions: Optional[torch.Tensor]):
+                  newest: int, goal, goal_index: int, companions: Optional[torch.Tensor]):
         """:meth:`_solve` of a deferred cold start: the network's own prediction
         (one rollout, with the companion rows), its cost, and delta = 0 as the
         warm start whose rows :meth:`prepare` computes after publication."""
@@ -1006,12 +1018,8 @@ class OnlinePredictor:
             task.reference_states = states.clone()
             ev = problem.evaluate({'delta': zeros[0]}, human_states=states)
         cost = float(ev.total)
-        points = ev.aux.get('key_points')
-        track.warm.update({'delta': zeros[0]}, None, linearised=False,
-                          goal_track=None if points is None or track.goal is None
-                          else points[:, goal_index, :np.asarray(track.goal).size].detach())
-        track.warm_stamp = newest
-        track.prepared = (newest, problem)
+        self._keep_warm(track, problem, newest, {'delta': zeros[0]}, None, False,
+                        ev.aux.get('key_points'), goal_index, goal)
         result = SolveResult(DEFERRED, 0, 1, time.perf_counter() - started, cost, cost, False,
                              'cold start deferred: the goal rows are prepared after this cycle, '
                              'the next one starts from them', {'delta': zeros[0]},
@@ -1053,7 +1061,8 @@ class OnlinePredictor:
             track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles)
         point = None if rows is None else track.warm.initial_goal_point()
         if init is None and self._defers_cold_start(problem):
-            return self._deferred(track, rollout, task, problem, newest, goal_index, companions)
+            return self._deferred(track, rollout, task, problem, newest, goal, goal_index,
+                                  companions)
         result = problem.solve(init, goal_rows=rows, goal_point=point)
         if result.fell_back:
             track.warm.reset()
@@ -1064,12 +1073,7 @@ class OnlinePredictor:
         kept = result.no_progress and init is not None and 'states' in result.aux
         if result.no_progress and not kept:
             return None, result, init is not None, network(), task.companion_states
-        points = result.aux.get('key_points')
-        dims = 0 if goal is None else np.asarray(goal).size
-        track.warm.update(result.variables, result.goal_rows, result.linearisations > 0,
-                          None if points is None or not dims
-                          else points[:, goal_index, :dims].detach())
-        track.warm_stamp = newest
-        track.prepared = (newest, problem)
+        self._keep_warm(track, problem, newest, result.variables, result.goal_rows,
+                        result.linearisations > 0, result.aux.get('key_points'), goal_index, goal)
         return (result.aux['states'].detach().cpu().to(torch.float64), result, init is not None,
                 network(), task.companion_states)

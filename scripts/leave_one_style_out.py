@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 from hmp_ros import dataset  # noqa: E402
 from hmp_ros.evaluation.forecast import run_forecast  # noqa: E402
 from hmp_ros.evaluation.methods import forecasters  # noqa: E402
+from hmp_ros.model.network import parse_size  # noqa: E402
 from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
 
 HORIZONS_MS = (33.3, 125, 250, 375, 500, 625, 750, 875, 1000)
@@ -57,13 +58,14 @@ def parse_augment(spec: str) -> Tuple[str, bool, Tuple[int, int]]:
     augment, *options = spec.split('+')
     skip, network = False, DEFAULT_NETWORK
     for option in options:
-        size = re.fullmatch(r'([1-9][0-9]*)x([1-9][0-9]*)', option)
         if option == 'skip':
             skip = True
-        elif size:
-            network = (int(size.group(1)), int(size.group(2)))
-        else:
-            raise ValueError(f"{spec!r}: unknown option {option!r} (skip or LAYERSxHIDDEN)")
+            continue
+        try:
+            network = parse_size(option)
+        except ValueError:
+            raise ValueError(f"{spec!r}: unknown option {option!r} (skip or LAYERSxHIDDEN)") \
+                from None
     return augment, skip, network
 
 

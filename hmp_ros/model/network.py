@@ -48,6 +48,7 @@ the rest of the body less (reaching body error 0.87 x the network's against
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass
 from typing import Optional, Tuple
 
@@ -76,6 +77,14 @@ class NetworkConfig:
 
     def to_dict(self):
         return asdict(self)
+
+
+def parse_size(text: str) -> Tuple[int, int]:
+    """'3x256' -> (3, 256): a network size written LAYERSxHIDDEN."""
+    match = re.fullmatch(r'([1-9][0-9]*)x([1-9][0-9]*)', text)
+    if not match:
+        raise ValueError(f'{text!r}: a network size is LAYERSxHIDDEN, e.g. 3x256')
+    return int(match.group(1)), int(match.group(2))
 
 
 class MotionNetwork(nn.Module):

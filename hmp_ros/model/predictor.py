@@ -26,6 +26,7 @@ A solver that rolls out many δ for one history encodes it once::
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Optional, Tuple, Union
 
@@ -38,7 +39,7 @@ from ..skeleton import STATE_DIM
 from .checkpoint import Checkpoint, ModelSpec, load_checkpoint
 from .continuity import apply_branch, branch_offsets, canonical_windows
 from .fused_decoder import FusedDecoder
-from .network import MotionNetwork
+from .network import MotionNetwork, NetworkConfig
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
 
@@ -67,10 +68,6 @@ class MotionPredictor:
         """A ``layers`` x ``hidden`` network with random weights (``seed``) and the
         rest of ``like``'s specification (normalisation, rate, lengths): for
         timing a size without training it. The global RNG is left as it was."""
-        import dataclasses
-
-        from .network import NetworkConfig
-
         spec = dataclasses.replace(like.spec, network=NetworkConfig(
             hidden=hidden, layers=layers, velocity_skip=like.spec.network.velocity_skip))
         state = torch.random.get_rng_state()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from hmp_ros.model.network import MotionNetwork, NetworkConfig
+from hmp_ros.model.network import MotionNetwork, NetworkConfig, parse_size
 
 
 def history_tensor(make_windows, n=3, frames=30, seed=0):
@@ -154,3 +154,11 @@ def test_delta_through_the_velocity_skip(tiny_network, make_windows, persists):
     expected = torch.zeros(3, 7, 66, dtype=torch.float64)
     expected[:, :, 20] = 0.05 * steps
     assert torch.allclose(moved[:, 3:] - plain[:, 3:], expected, atol=1e-12)
+
+
+def test_parse_size():
+    assert parse_size('3x256') == (3, 256)
+    assert parse_size('1x32') == (1, 32)
+    for bad in ('3x', 'x128', '0x128', '3x0', ' 3x128', '3X128', '3x128x2'):
+        with pytest.raises(ValueError, match='LAYERSxHIDDEN'):
+            parse_size(bad)
