@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.convergence_per_cycle import pass_times  # noqa: E402
 from hmp_ros.bench import data as bench_data  # noqa: E402
+from hmp_ros.model.network import parse_size  # noqa: E402
 from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
@@ -39,13 +40,7 @@ from hmp_ros.resources import models_path  # noqa: E402
 
 def parse_sizes(text: str):
     """'3x256,3x128' -> [(3, 256), (3, 128)] (layers, hidden)."""
-    sizes = []
-    for item in text.split(','):
-        match = re.fullmatch(r'\s*([1-9][0-9]*)x([1-9][0-9]*)\s*', item)
-        if not match:
-            raise ValueError(f'{item!r}: a size is LAYERSxHIDDEN, e.g. 3x256')
-        sizes.append((int(match.group(1)), int(match.group(2))))
-    return sizes
+    return [parse_size(item.strip()) for item in text.split(',')]
 
 
 def main(argv=None) -> int:
@@ -81,9 +76,8 @@ def main(argv=None) -> int:
     base = next(iter(predictors))
     summary = {}
     for name, found in rounds.items():
-        lin = sorted(p['linearisation'] for p in found)[len(found) // 2]
-        roll = sorted(p['rollout'] for p in found)[len(found) // 2]
-        summary[name] = {'linearisation_ms': lin, 'rollout_ms': roll,
+        summary[name] = {'linearisation_ms': statistics.median(p['linearisation'] for p in found),
+                         'rollout_ms': statistics.median(p['rollout'] for p in found),
                          'parameters': sum(p.numel() for p in predictors[name].network.parameters())}
     for name, row in summary.items():
         row['linearisation_vs_first'] = summary[base]['linearisation_ms'] / row['linearisation_ms']
