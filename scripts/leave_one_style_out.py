@@ -7,6 +7,8 @@
     scripts/leave_one_style_out.py --config small=mirror,scale,warp,noise0.2+skip  # noise x 0.2
     scripts/leave_one_style_out.py --config half=mirror,scale,warp,noise@0.5+skip  # on half the windows
     scripts/leave_one_style_out.py --config h128=all+skip+3x128   # a 3 x 128 network (default 3 x 256)
+    scripts/leave_one_style_out.py --config level=mirror,scale,warp,noise2u@0.75+skip+level
+                    # noise of every level up to 2 x on 3/4 of the windows; --noise-level-input
 
 Each fold trains ``hmp train --hold-out-style STYLE`` for the same number of
 steps (so configurations compare at equal length), then forecasts the held-out
@@ -33,7 +35,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Tuple
+from typing import List, Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -50,54 +52,63 @@ SAVE_EVERY = 1000
 
 
 DEFAULT_NETWORK = (3, 256)     # layers, hidden: the shipped model's
+NETWORK_FLAGS = {'skip': '--velocity-skip', 'level': '--noise-level-input'}
 
 
-def parse_augment(spec: str) -> Tuple[str, bool, Tuple[int, int]]:
-    """'all+skip+3x128' -> ('all', True, (3, 128)): the --augment list, then
-    '+skip' (--velocity-skip) and '+LxH' (layers x hidden) in any order."""
+def parse_augment(spec: str) -> Tuple[str, Tuple[str, ...], Tuple[int, int]]:
+    """'all+skip+level+3x128' -> ('all', ('--velocity-skip', '--noise-level-input'),
+    (3, 128)): the --augment list, then in any order '+skip' (--velocity-skip),
+    '+level' (--noise-level-input) and '+LxH' (layers x hidden)."""
     augment, *options = spec.split('+')
-    skip, network = False, DEFAULT_NETWORK
+    flags, network = [], DEFAULT_NETWORK
     for option in options:
-        if option == 'skip':
-            skip = True
+        if option in NETWORK_FLAGS:
+            flags.append(NETWORK_FLAGS[option])
             continue
         try:
             network = parse_size(option)
         except ValueError:
-            raise ValueError(f"{spec!r}: unknown option {option!r} (skip or LAYERSxHIDDEN)") \
-                from None
-    return augment, skip, network
+            raise ValueError(f"{spec!r}: unknown option {option!r} "
+                             f"({', '.join(NETWORK_FLAGS)} or LAYERSxHIDDEN)") from None
+    return augment, tuple(flags), network
+
+
+def training_arguments(spec: str) -> List[str]:
+    """The ``hmp train`` arguments of a configuration's AUGMENT[+options] spec.
+
+    In the --augment list, 'noise0.2' is the input noise at 0.2 x its default
+    sigmas; 'noise@0.5' (or 'noise0.2@0.5') puts it on half the windows, the
+    others clean; 'noise2u' gives each window its own scale, uniform in [0, 2]
+    (--noise-uniform).
+    """
+    augment, flags, (layers, hidden) = parse_augment(spec)
+    items, extra = [], []
+    for item in augment.split(','):
+        match = re.fullmatch(r'noise([0-9.]*)(u?)(?:@([0-9.]+))?', item.strip())
+        if not match:
+            items.append(item)
+            continue
+        items.append('noise')
+        if match.group(1):
+            extra += ['--noise-scale', match.group(1)]
+        if match.group(2):
+            extra.append('--noise-uniform')
+        if match.group(3):
+            extra += ['--noise-fraction', match.group(3)]
+    return ['--augment', ','.join(items), '--hidden', str(hidden), '--layers', str(layers),
+            *flags, *extra]
 
 
 def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
     last = last_checkpoint_path(out)
-    augment, skip, (layers, hidden) = parse_augment(augment)
-    # 'noise0.2' in the list: the input noise at 0.2 x its default sigmas;
-    # 'noise@0.5' (or 'noise0.2@0.5'): on half the windows, the others clean.
-    items, noise_scale, noise_fraction = [], None, None
-    for item in augment.split(','):
-        match = re.fullmatch(r'noise([0-9.]*)(?:@([0-9.]+))?', item.strip())
-        if match:
-            items.append('noise')
-            noise_scale = match.group(1) or None
-            noise_fraction = match.group(2)
-        else:
-            items.append(item)
-    augment = ','.join(items)
     command = [sys.executable, '-m', 'hmp_ros.cli', 'train', '--data', str(args.data),
-               '--out', str(out), '--hold-out-style', style, '--augment', augment,
-               '--max-steps', str(args.steps), '--hidden', str(hidden), '--layers', str(layers),
+               '--out', str(out), '--hold-out-style', style, *training_arguments(augment),
+               '--max-steps', str(args.steps),
                '--batch', '64', '--lr', '1e-3', '--epochs', '1000', '--still-start',
                # A checkpoint (and validation) every SAVE_EVERY steps: a long fold
                # cut off by the end of a session resumes from its last one.
                '--val-every', str(min(args.steps, SAVE_EVERY)), '--seed', '0', '--device', 'cpu',
                '--threads', str(args.threads), '--no-progress']
-    if skip:
-        command.append('--velocity-skip')
-    if noise_scale is not None:
-        command += ['--noise-scale', noise_scale]
-    if noise_fraction is not None:
-        command += ['--noise-fraction', noise_fraction]
     if last.exists():
         command += ['--resume', str(last)]
     print(f'[{name}/{style}] training {args.steps} steps'
@@ -196,7 +207,8 @@ def main() -> int:
     parser.add_argument('--data', type=Path, default=ROOT.parent / 'shared/data/bandai-namco-2')
     parser.add_argument('--config', action='append', default=[], metavar='NAME=AUGMENT',
                         help=f'configuration(s) to compare (default {", ".join(DEFAULT_CONFIGS)}); '
-                             'AUGMENT is an --augment list, +skip adds --velocity-skip')
+                             'AUGMENT is an --augment list, +skip adds --velocity-skip, '
+                             '+level --noise-level-input, +LxH the network size')
     parser.add_argument('--style', action='append', default=[], help='only these styles')
     parser.add_argument('--steps', type=int, default=400, help='training steps per fold (400)')
     parser.add_argument('--threads', type=int, default=1, help='torch threads per fold (1)')

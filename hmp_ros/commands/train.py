@@ -46,6 +46,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     model.add_argument('--velocity-skip', action='store_true',
                        help='add the fed velocity to the network output (predict a change '
                             'of velocity); off = the paper')
+    model.add_argument('--noise-level-input', action='store_true',
+                       help="feed the network its history's noise level, so that it can "
+                            'smooth a jittery tracker and trust clean capture (use with '
+                            '--noise-uniform); off = the paper')
 
     opt = parser.add_argument_group('optimisation')
     opt.add_argument('--epochs', type=int, default=10, help='passes over the windows (10)')
@@ -64,6 +68,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     opt.add_argument('--noise-fraction', type=float, default=1.0, metavar='F',
                      help='with --augment noise: the share of windows given the noise, the '
                           'rest clean (1)')
+    opt.add_argument('--noise-uniform', action='store_true',
+                     help='with --augment noise: each noisy window gets its own scale, uniform '
+                          'in [0, S] (S = --noise-scale), instead of S')
     opt.add_argument('--max-steps', type=int, default=None,
                      help='stop after this many optimiser steps in all (equal-length runs)')
     opt.add_argument('--seed', type=int, default=0, help='seed of weights and batches (0)')
@@ -107,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
             position_weight=args.position_weight, grad_clip=args.grad_clip or None,
             workers=args.workers, resume=args.resume, progress=not args.no_progress,
             augment=parse_augmentations(args.augment), noise_scale=args.noise_scale,
-            noise_fraction=args.noise_fraction,
+            noise_fraction=args.noise_fraction, noise_uniform=args.noise_uniform,
+            noise_level_input=args.noise_level_input,
             max_steps=args.max_steps)
         if args.stride < 1:
             raise ValueError(f'invalid stride: {args.stride}')

@@ -64,7 +64,9 @@ class FusedDecoder:
             w_ih0 = gru.weight_ih_l0
             n_state = state_mean.shape[0]            # 63: s[3:]
             w_s = w_ih0[:, :n_state] / state_std     # acts on s[3:]
-            w_u = w_ih0[:, n_state:] / vel_std       # acts on the fed velocity u
+            # acts on the fed velocity u; a noise-level column after it reads 0
+            # in the decoder (network module doc), so it drops out here.
+            w_u = w_ih0[:, n_state:n_state + STATE_DIM] / vel_std
             b_ih0 = gru.bias_ih_l0 - w_s @ state_mean - w_u @ vel_mean
             # Layer-0 input weights on (full 66-D state, fed velocity): zeros for the
             # base position, which the network never reads.

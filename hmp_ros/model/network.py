@@ -44,6 +44,14 @@ online goal cycle's median goal error 1.1 cm against 5.6 cm with one
 Gauss-Newton step a cycle, ``hmp bench``), while the velocity form bends
 the rest of the body less (reaching body error 0.87 x the network's against
 1.09 x). δ = 0 (training) is exactly the plain prediction. The decoder feeds back its own predictions.
+
+With ``noise_level_input`` every encoder step also reads one number, the
+observed history's noise level ``ν`` (:func:`noise_level`: the median over
+the rotation channels of the RMS third difference in time, on a log scale),
+and every decoder step reads 0 there. Trained on histories with and without
+sensor noise, the network can then tell a clean capture, whose last velocity
+it should trust, from a jittery tracker stream, which it should smooth: a
+network without it smooths both (README, "Forecasting").
 """
 
 from __future__ import annotations
@@ -60,20 +68,50 @@ from .normalization import STATE_INPUT_DIM, VELOCITY_DIM, Normalization
 
 INPUT_DIM = STATE_INPUT_DIM + VELOCITY_DIM  # 129
 
+# noise_level: ν = (ln(m + floor) - centre) / spread for the median m of the
+# channels' RMS third differences (rad per frame). Clean capture at 30 Hz has
+# m of about e^-5 (walking) to e^-7 (slow elderly gait); the training noise of
+# 0.005 rad gives about e^-3.7; a person held still has m = 0.
+NOISE_LEVEL_FLOOR = 1e-4
+NOISE_LEVEL_CENTRE = -5.0
+NOISE_LEVEL_SPREAD = 1.5
+
+
+def noise_level(history: torch.Tensor) -> torch.Tensor:
+    """(B, H, 66) exp-map histories -> (B,) their noise level ν (see above).
+
+    Third differences, because smooth motion has small ones and white noise
+    large ones (20 x its variance); the median over channels, because a few
+    channels (ankles and toes at a foot strike) have large ones in clean
+    capture too. A history of fewer than 4 frames reads as noise-free.
+    """
+    if history.shape[1] < 4:
+        m = history.new_zeros(history.shape[0])
+    else:
+        third = torch.diff(history[..., 3:].detach(), n=3, dim=1)
+        m = third.pow(2).mean(dim=1).sqrt().median(dim=-1).values
+    return (torch.log(m + NOISE_LEVEL_FLOOR) - NOISE_LEVEL_CENTRE) / NOISE_LEVEL_SPREAD
+
 
 @dataclass
 class NetworkConfig:
     hidden: int = 256
     layers: int = 3
     velocity_skip: bool = False
+    noise_level_input: bool = False     # absent in older checkpoints: False
 
     def __post_init__(self):
         for name in ('hidden', 'layers'):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f'{name} must be a positive integer, got {value!r}')
-        if not isinstance(self.velocity_skip, bool):
-            raise ValueError(f'velocity_skip must be a boolean, got {self.velocity_skip!r}')
+        for name in ('velocity_skip', 'noise_level_input'):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'{name} must be a boolean, got {getattr(self, name)!r}')
+
+    @property
+    def input_dim(self) -> int:
+        return INPUT_DIM + (1 if self.noise_level_input else 0)
 
     def to_dict(self):
         return asdict(self)
@@ -94,7 +132,7 @@ class MotionNetwork(nn.Module):
         # How δ passes the velocity skip (module doc); set through
         # MotionPredictor.use_delta_mode, not stored in checkpoints.
         self.delta_persists = True
-        self.gru = nn.GRU(INPUT_DIM, config.hidden, config.layers, batch_first=True)
+        self.gru = nn.GRU(config.input_dim, config.hidden, config.layers, batch_first=True)
         self.out = nn.Linear(config.hidden, VELOCITY_DIM)
         # Start near "keep the current velocity" / "no motion": small outputs.
         nn.init.uniform_(self.out.weight, -1e-3, 1e-3)
@@ -105,9 +143,17 @@ class MotionNetwork(nn.Module):
             self.register_buffer(name, value, persistent=False)
 
     # -- pieces -----------------------------------------------------------
-    def _inputs(self, states: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
-        return torch.cat(((states[..., 3:] - self.state_mean) / self.state_std,
-                          (velocity - self.velocity_mean) / self.velocity_std), dim=-1)
+    def _inputs(self, states: torch.Tensor, velocity: torch.Tensor,
+                level: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """The GRU's inputs; ``level`` (B,): the encoder's noise level, None in
+        the decoder (which reads 0 there). Unused without ``noise_level_input``."""
+        parts = [(states[..., 3:] - self.state_mean) / self.state_std,
+                 (velocity - self.velocity_mean) / self.velocity_std]
+        if self.config.noise_level_input:
+            shape = states.shape[:-1] + (1,)
+            parts.append(states.new_zeros(shape) if level is None
+                         else level.reshape((-1,) + (1,) * (len(shape) - 1)).expand(shape))
+        return torch.cat(parts, dim=-1)
 
     def _velocity(self, output: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
         """The output velocity; ``previous`` is what the skip adds (module doc)."""
@@ -119,7 +165,8 @@ class MotionNetwork(nn.Module):
         if history.dim() != 3 or history.shape[-1] != STATE_DIM or history.shape[1] < 2:
             raise ValueError(f'history must be (B, H>=2, {STATE_DIM}), got {tuple(history.shape)}')
         velocity = history[:, 1:] - history[:, :-1]
-        output, hidden = self.gru(self._inputs(history[:, 1:], velocity))
+        level = noise_level(history) if self.config.noise_level_input else None
+        output, hidden = self.gru(self._inputs(history[:, 1:], velocity, level))
         return self._velocity(output, velocity), hidden
 
     def decode(self, last_state: torch.Tensor, first_velocity: torch.Tensor,

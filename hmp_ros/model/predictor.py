@@ -69,7 +69,8 @@ class MotionPredictor:
         rest of ``like``'s specification (normalisation, rate, lengths): for
         timing a size without training it. The global RNG is left as it was."""
         spec = dataclasses.replace(like.spec, network=NetworkConfig(
-            hidden=hidden, layers=layers, velocity_skip=like.spec.network.velocity_skip))
+            hidden=hidden, layers=layers, velocity_skip=like.spec.network.velocity_skip,
+            noise_level_input=like.spec.network.noise_level_input))
         state = torch.random.get_rng_state()
         torch.manual_seed(seed)
         try:

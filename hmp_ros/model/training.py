@@ -53,6 +53,7 @@ class TrainConfig:
     hidden: int = 256
     layers: int = 3
     velocity_skip: bool = False
+    noise_level_input: bool = False     # the network reads its history's noise level
     epochs: int = 10
     batch: int = 8
     lr: float = 1e-4
@@ -70,6 +71,7 @@ class TrainConfig:
     augment: Tuple[str, ...] = ()
     noise_scale: float = 1.0            # the input noise's sigmas, times the defaults
     noise_fraction: float = 1.0         # share of the windows given the noise (the rest clean)
+    noise_uniform: bool = False         # each noisy window's scale uniform in [0, noise_scale]
     max_steps: Optional[int] = None
 
     def __post_init__(self):
@@ -151,9 +153,10 @@ class _EpochBatches(Dataset):
     def __init__(self, windows: np.ndarray, batches: List[List[int]], seed: int,
                  epoch: int, rank: int, start: int, length: int = 0,
                  augment: Sequence[str] = (), observed: int = 0, noise_scale: float = 1.0,
-                 noise_fraction: float = 1.0):
+                 noise_fraction: float = 1.0, noise_uniform: bool = False):
         self.windows, self.batches = windows, batches
         self.noise_scale, self.noise_fraction = noise_scale, noise_fraction
+        self.noise_uniform = noise_uniform
         self.seed, self.epoch, self.rank, self.start = seed, epoch, rank, start
         self.length = length or windows.shape[1]
         self.augment, self.observed = tuple(augment), observed
@@ -174,6 +177,10 @@ class _EpochBatches(Dataset):
             # Clean windows among noisy ones: the network can tell a clean history
             # (mocap) from a jittery one (a tracker) and need not smooth the former.
             noise[rng.random(len(batch)) >= self.noise_fraction] = 0
+        if self.noise_uniform:
+            # Every level of noise, so that a network reading the noise level
+            # (noise_level_input) learns how much to smooth at each.
+            noise *= rng.uniform(0, 1, size=len(batch))[:, None, None]
         noisy[:, :self.observed] += noise
         return clean, torch.from_numpy(noisy.astype(np.float32))
 
@@ -187,6 +194,8 @@ def augmentation_label(config: 'TrainConfig', rotation: str = 'rotation') -> str
 def _noise_label(config: 'TrainConfig') -> str:
     """'noise', with its scale and the share of windows it is on where not 1."""
     label = 'noise' if config.noise_scale == 1 else f'noise x {config.noise_scale:g}'
+    if config.noise_uniform:
+        label = f'noise x U(0, {config.noise_scale:g})'
     if config.noise_fraction < 1:
         label += f' on {config.noise_fraction:g} of the windows'
     return label
@@ -282,14 +291,16 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
                              f'{ckpt.spec.predicted} frames, asked for {config.observed}+'
                              f'{config.predicted}')
         net_config, normalization = ckpt.spec.network, ckpt.spec.normalization
-        if (net_config.hidden, net_config.layers) != (config.hidden, config.layers):
-            _log(ctx, f'resume: using the checkpoint network {net_config.layers} x '
-                      f'{net_config.hidden} (not {config.layers} x {config.hidden})')
+        asked = NetworkConfig(config.hidden, config.layers, config.velocity_skip,
+                              config.noise_level_input)
+        if net_config != asked:
+            _log(ctx, f'resume: using the checkpoint network {net_config} (not {asked})')
         torch.manual_seed(config.seed)
         net = ckpt.network()
         resume_state = ckpt.resume
     else:
-        net_config = NetworkConfig(config.hidden, config.layers, config.velocity_skip)
+        net_config = NetworkConfig(config.hidden, config.layers, config.velocity_skip,
+                                   config.noise_level_input)
         normalization = normalization_from(train_windows, config.seed, config.stats_windows)
         if ctx.enabled:  # identical on all ranks by construction; make it certain
             stats = torch.from_numpy(np.concatenate([normalization.state_mean, normalization.state_std,
@@ -382,7 +393,7 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             batches = epoch_batches(len(train_windows), config.batch, config.seed, epoch, ctx)
             data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch,
                                  length, config.augment, config.observed, config.noise_scale,
-                                 config.noise_fraction)
+                                 config.noise_fraction, config.noise_uniform)
             loader = DataLoader(data, batch_size=None, shuffle=False,
                                 num_workers=config.workers,
                                 persistent_workers=False)

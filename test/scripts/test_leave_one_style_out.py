@@ -1,4 +1,4 @@
-"""The leave-one-style-out script's configuration syntax (NAME=AUGMENT[+skip][+LxH])."""
+"""The leave-one-style-out script's configuration syntax (NAME=AUGMENT[+skip][+level][+LxH])."""
 
 import importlib.util
 from pathlib import Path
@@ -17,12 +17,15 @@ def loso():
 
 
 def test_options_in_any_order(loso):
-    assert loso.parse_augment('all+skip+3x128') == ('all', True, (3, 128))
-    assert loso.parse_augment('all+2x192+skip') == ('all', True, (2, 192))
+    skip = ('--velocity-skip',)
+    assert loso.parse_augment('all+skip+3x128') == ('all', skip, (3, 128))
+    assert loso.parse_augment('all+2x192+skip') == ('all', skip, (2, 192))
+    assert loso.parse_augment('all+level+skip') == ('all', ('--noise-level-input',) + skip,
+                                                    loso.DEFAULT_NETWORK)
 
 
 def test_defaults_are_the_shipped_network(loso):
-    assert loso.parse_augment('mirror,scale,noise@0.5') == ('mirror,scale,noise@0.5', False,
+    assert loso.parse_augment('mirror,scale,noise@0.5') == ('mirror,scale,noise@0.5', (),
                                                           loso.DEFAULT_NETWORK)
 
 
@@ -30,3 +33,28 @@ def test_defaults_are_the_shipped_network(loso):
 def test_unknown_options_are_refused(loso, spec):
     with pytest.raises(ValueError, match='unknown option'):
         loso.parse_augment(spec)
+
+
+def test_noise_items_become_train_options(loso):
+    args = loso.training_arguments('mirror,noise2u@0.75+skip+level+2x64')
+    assert args[:2] == ['--augment', 'mirror,noise']
+    assert args[args.index('--hidden') + 1] == '64' and args[args.index('--layers') + 1] == '2'
+    assert args[args.index('--noise-scale') + 1] == '2'
+    assert args[args.index('--noise-fraction') + 1] == '0.75'
+    assert {'--noise-uniform', '--velocity-skip', '--noise-level-input'} <= set(args)
+    plain = loso.training_arguments('all')
+    assert plain[:2] == ['--augment', 'all'] and '--noise-uniform' not in plain
+    assert '--noise-scale' not in plain and '--velocity-skip' not in plain
+
+
+def test_arguments_are_accepted_by_hmp_train(loso):
+    """What the script builds, hmp train's own parser takes."""
+    import argparse
+    from hmp_ros.commands import train
+
+    parser = argparse.ArgumentParser()
+    train.configure(parser)
+    parsed = parser.parse_args(['--data', 'x', '--out', 'm.safetensors']
+                               + loso.training_arguments('mirror,noise2u@0.75+skip+level'))
+    assert parsed.noise_uniform and parsed.noise_level_input and parsed.velocity_skip
+    assert parsed.noise_scale == 2 and parsed.noise_fraction == 0.75

@@ -45,11 +45,12 @@ def tiny_network():
     """A small random network (float64) with statistics of synthetic data."""
     from hmp_ros.model import MotionNetwork, NetworkConfig, Normalization
 
-    def make(hidden: int = 16, layers: int = 2, velocity_skip: bool = False, seed: int = 0):
+    def make(hidden: int = 16, layers: int = 2, velocity_skip: bool = False, seed: int = 0,
+             noise_level_input: bool = False):
         rng = np.random.default_rng(seed)
         windows = np.stack([smooth_motion(60, rng) for _ in range(8)])
         torch.manual_seed(seed)
-        net = MotionNetwork(NetworkConfig(hidden, layers, velocity_skip),
+        net = MotionNetwork(NetworkConfig(hidden, layers, velocity_skip, noise_level_input),
                             Normalization.from_windows(windows))
         # Larger output weights than the near-zero initialisation, so that the
         # network output actually depends on its inputs in the tests.

@@ -137,3 +137,19 @@ def test_a_noise_fraction_leaves_the_other_windows_clean(make_windows):
     label = augmentation_label(TrainConfig(out='m.safetensors', augment=('mirror', 'noise'),
                                            noise_scale=0.2, noise_fraction=0.5))
     assert label == 'rotation, mirror, noise x 0.2 on 0.5 of the windows'
+
+
+def test_uniform_noise_gives_each_window_its_own_level(make_windows):
+    from hmp_ros.model.training import TrainConfig, _EpochBatches, augmentation_label
+
+    windows = canonical_windows(make_windows(64, 60))
+    data = _EpochBatches(windows, [list(range(64))], seed=0, epoch=0, rank=0, start=0,
+                         length=60, augment=('noise',), observed=30, noise_scale=2.0,
+                         noise_uniform=True)
+    clean, noisy = data[0]
+    sigma = (noisy - clean)[:, :30, 3:].double().std(dim=(1, 2)).numpy() / 0.005
+    assert sigma.max() < 2.1 and sigma.min() < 0.3          # from (nearly) none ...
+    assert sigma.max() > 1.6 and 0.7 < np.median(sigma) < 1.3   # ... to 2 x, about 1 x typical
+    label = augmentation_label(TrainConfig(out='m.safetensors', augment=('noise',),
+                                           noise_scale=2.0, noise_uniform=True))
+    assert label == 'rotation, noise x U(0, 2)'

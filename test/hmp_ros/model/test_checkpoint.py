@@ -58,7 +58,8 @@ def test_metadata_carries_the_configuration(saved):
     config = json.loads(header['__metadata__']['hmp_ros'])
     assert config['state_names'] == list(STATE_NAMES)
     assert config['representation'] == 'expmap'
-    assert config['network'] == {'hidden': 16, 'layers': 2, 'velocity_skip': False}
+    assert config['network'] == {'hidden': 16, 'layers': 2, 'velocity_skip': False,
+                                 'noise_level_input': False}
     assert len(config['normalization']['velocity_std']) == 66
     assert len(config['normalization']['state_mean']) == 63
 
@@ -214,3 +215,24 @@ def test_a_header_length_that_looks_like_a_torch_file_still_loads(tmp_path, tiny
             break
     assert path.read_bytes()[:len(first_bytes)] == first_bytes
     assert load_checkpoint(path).spec.training['note'] == 'x' * pad
+
+
+def test_the_noise_level_input_survives_a_round_trip(tmp_path, tiny_network, make_windows):
+    net = tiny_network(hidden=16, layers=2, velocity_skip=True, noise_level_input=True).float()
+    spec = ModelSpec(net.config, net.normalization, rate=30.0, observed=30, predicted=30)
+    path = save_checkpoint(tmp_path / 'level.safetensors', net, spec)
+    loaded = load_checkpoint(path)
+    assert loaded.spec.network.noise_level_input
+    history = make_windows(2, 30)
+    torch.testing.assert_close(MotionPredictor.from_checkpoint(path).predict(history, 20),
+                               MotionPredictor(net, spec).predict(history, 20))
+
+
+def test_checkpoints_from_before_the_noise_level_input_load_without_it(saved):
+    path, _, _ = saved
+    header, data = read_safetensors(path)
+    config = json.loads(header['__metadata__']['hmp_ros'])
+    del config['network']['noise_level_input']
+    header['__metadata__']['hmp_ros'] = json.dumps(config)
+    write_safetensors(path, header, data)
+    assert load_checkpoint(path).spec.network.noise_level_input is False

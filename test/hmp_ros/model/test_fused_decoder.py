@@ -7,11 +7,12 @@ import torch
 from hmp_ros.model.fused_decoder import FusedDecoder
 
 
-@pytest.mark.parametrize('velocity_skip,persists', [(False, True), (True, True), (True, False)])
+@pytest.mark.parametrize('velocity_skip,persists,level', [(False, True, False), (True, True, False),
+                                                          (True, False, False), (True, True, True)])
 @pytest.mark.parametrize('batch', [1, 3])
 def test_rollout_matches_network_decode(tiny_network, make_windows, velocity_skip, persists,
-                                        batch):
-    net = tiny_network(hidden=16, layers=3, velocity_skip=velocity_skip)
+                                        level, batch):
+    net = tiny_network(hidden=16, layers=3, velocity_skip=velocity_skip, noise_level_input=level)
     net.delta_persists = persists
     history = torch.as_tensor(make_windows(batch, 30, seed=3), dtype=torch.float64)
     velocities, hidden = net.encode(history)

@@ -162,3 +162,53 @@ def test_parse_size():
     for bad in ('3x', 'x128', '0x128', '3x0', ' 3x128', '3X128', '3x128x2'):
         with pytest.raises(ValueError, match='LAYERSxHIDDEN'):
             parse_size(bad)
+
+
+def test_noise_level_tells_clean_motion_from_noisy_and_still(make_windows):
+    from hmp_ros.model.augmentation import input_noise
+    from hmp_ros.model.network import (NOISE_LEVEL_CENTRE, NOISE_LEVEL_FLOOR, NOISE_LEVEL_SPREAD,
+                                       noise_level)
+
+    rng = np.random.default_rng(4)
+    clean = torch.as_tensor(make_windows(8, 30, seed=4), dtype=torch.float64)
+    levels = {scale: noise_level(clean + torch.as_tensor(input_noise(clean.shape, rng, scale)))
+              for scale in (0.25, 1.0, 4.0)}
+    quiet = noise_level(clean)
+    assert (levels[0.25] > quiet).all()
+    assert (levels[1.0] > levels[0.25]).all() and (levels[4.0] > levels[1.0]).all()
+    # White noise of sigma s: third differences of RMS sqrt(20) s, whatever the motion.
+    expected = (np.log(np.sqrt(20) * 0.005 * 4.0) - NOISE_LEVEL_CENTRE) / NOISE_LEVEL_SPREAD
+    assert levels[4.0].numpy() == pytest.approx(expected, abs=0.1)
+    floor = (np.log(NOISE_LEVEL_FLOOR) - NOISE_LEVEL_CENTRE) / NOISE_LEVEL_SPREAD
+    still = clean[:, :1].expand(-1, 30, -1)
+    assert noise_level(still).numpy() == pytest.approx(floor)
+    assert noise_level(clean[:, :3]).numpy() == pytest.approx(floor)   # too short to tell
+    # A few jumpy channels (a foot strike) do not read as noise: the median over channels.
+    jumpy = clean.clone()
+    jumpy[:, 15, 3:9] += 0.2
+    assert (noise_level(jumpy) < levels[0.25]).all()
+
+
+def test_noise_level_input_is_read_by_the_encoder_only(tiny_network, make_windows):
+    net = tiny_network(hidden=16, layers=2, velocity_skip=True, noise_level_input=True)
+    assert net.gru.input_size == 130 and net.config.input_dim == 130
+    history = torch.as_tensor(make_windows(2, 30, seed=2), dtype=torch.float64)
+    with torch.no_grad():
+        net.gru.weight_ih_l0[:, -1] = 0.0
+        blind = net.predict(history, 10)
+        net.gru.weight_ih_l0[:, -1] = 1.0
+        seeing = net.predict(history, 10)
+        # The decoder reads 0 in that input: its weights then act through the encoder alone.
+        velocities, hidden = net.encode(history)
+        net.gru.weight_ih_l0[:, -1] = 5.0
+        decoded = net.decode(history[:, -1], velocities[:, -1], hidden, 10)
+    assert not torch.allclose(blind, seeing)
+    torch.testing.assert_close(decoded, seeing)
+    inputs = net._inputs(history[:, 1:], history[:, 1:] - history[:, :-1], torch.tensor([0.5, -1.0]))
+    assert inputs.shape == (2, 29, 130)
+    assert (inputs[0, :, -1] == 0.5).all() and (inputs[1, :, -1] == -1.0).all()
+    assert (net._inputs(history[:, -1], history[:, -1])[..., -1] == 0).all()
+    plain = tiny_network(hidden=16, layers=2)
+    assert plain.gru.input_size == 129
+    with pytest.raises(ValueError, match='noise_level_input'):
+        NetworkConfig(noise_level_input=1)
