@@ -58,18 +58,23 @@ NETWORK_FLAGS = {'skip': '--velocity-skip', 'level': '--noise-level-input'}
 def parse_augment(spec: str) -> Tuple[str, Tuple[str, ...], Tuple[int, int]]:
     """'all+skip+level+3x128' -> ('all', ('--velocity-skip', '--noise-level-input'),
     (3, 128)): the --augment list, then in any order '+skip' (--velocity-skip),
-    '+level' (--noise-level-input) and '+LxH' (layers x hidden)."""
+    '+level' (--noise-level-input), '+pwW' (--position-weight W) and '+LxH'
+    (layers x hidden)."""
     augment, *options = spec.split('+')
     flags, network = [], DEFAULT_NETWORK
     for option in options:
         if option in NETWORK_FLAGS:
             flags.append(NETWORK_FLAGS[option])
             continue
+        weight = re.fullmatch(r'pw([0-9]+(?:\.[0-9]*)?)', option)
+        if weight:
+            flags += ['--position-weight', weight.group(1)]
+            continue
         try:
             network = parse_size(option)
         except ValueError:
             raise ValueError(f"{spec!r}: unknown option {option!r} "
-                             f"({', '.join(NETWORK_FLAGS)} or LAYERSxHIDDEN)") from None
+                             f"({', '.join(NETWORK_FLAGS)}, pwWEIGHT or LAYERSxHIDDEN)") from None
     return augment, tuple(flags), network
 
 
@@ -208,7 +213,8 @@ def main() -> int:
     parser.add_argument('--config', action='append', default=[], metavar='NAME=AUGMENT',
                         help=f'configuration(s) to compare (default {", ".join(DEFAULT_CONFIGS)}); '
                              'AUGMENT is an --augment list, +skip adds --velocity-skip, '
-                             '+level --noise-level-input, +LxH the network size')
+                             '+level --noise-level-input, +pwW --position-weight W, '
+                             '+LxH the network size')
     parser.add_argument('--style', action='append', default=[], help='only these styles')
     parser.add_argument('--steps', type=int, default=400, help='training steps per fold (400)')
     parser.add_argument('--threads', type=int, default=1, help='torch threads per fold (1)')

@@ -22,6 +22,7 @@ def test_options_in_any_order(loso):
     assert loso.parse_augment('all+2x192+skip') == ('all', skip, (2, 192))
     assert loso.parse_augment('all+level+skip') == ('all', ('--noise-level-input',) + skip,
                                                     loso.DEFAULT_NETWORK)
+    assert loso.parse_augment('all+pw30+skip')[1] == ('--position-weight', '30') + skip
 
 
 def test_defaults_are_the_shipped_network(loso):
@@ -29,7 +30,7 @@ def test_defaults_are_the_shipped_network(loso):
                                                           loso.DEFAULT_NETWORK)
 
 
-@pytest.mark.parametrize('spec', ['all+skp', 'all+3x', 'all+0x128', 'all+x128'])
+@pytest.mark.parametrize('spec', ['all+skp', 'all+3x', 'all+0x128', 'all+x128', 'all+pw', 'all+pw-1'])
 def test_unknown_options_are_refused(loso, spec):
     with pytest.raises(ValueError, match='unknown option'):
         loso.parse_augment(spec)
