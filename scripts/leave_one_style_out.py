@@ -84,12 +84,13 @@ def training_arguments(spec: str) -> List[str]:
     In the --augment list, 'noise0.2' is the input noise at 0.2 x its default
     sigmas; 'noise@0.5' (or 'noise0.2@0.5') puts it on half the windows, the
     others clean; 'noise2u' gives each window its own scale, uniform in [0, 2]
-    (--noise-uniform).
+    (--noise-uniform); 'noiseb0' puts none on the base position (b: its scale,
+    --noise-base-scale).
     """
     augment, flags, (layers, hidden) = parse_augment(spec)
     items, extra = [], []
     for item in augment.split(','):
-        match = re.fullmatch(r'noise([0-9.]*)(u?)(?:@([0-9.]+))?', item.strip())
+        match = re.fullmatch(r'noise([0-9.]*)(u?)(?:b([0-9.]+))?(?:@([0-9.]+))?', item.strip())
         if not match:
             items.append(item)
             continue
@@ -99,7 +100,9 @@ def training_arguments(spec: str) -> List[str]:
         if match.group(2):
             extra.append('--noise-uniform')
         if match.group(3):
-            extra += ['--noise-fraction', match.group(3)]
+            extra += ['--noise-base-scale', match.group(3)]
+        if match.group(4):
+            extra += ['--noise-fraction', match.group(4)]
     return ['--augment', ','.join(items), '--hidden', str(hidden), '--layers', str(layers),
             *flags, *extra]
 

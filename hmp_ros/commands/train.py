@@ -68,6 +68,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     opt.add_argument('--noise-fraction', type=float, default=1.0, metavar='F',
                      help='with --augment noise: the share of windows given the noise, the '
                           'rest clean (1)')
+    opt.add_argument('--noise-base-scale', type=float, default=1.0, metavar='B',
+                     help="with --augment noise: the base position's noise, B times the "
+                          'default 2 mm (x S); 0 = noise on the rotations only (1)')
     opt.add_argument('--noise-uniform', action='store_true',
                      help='with --augment noise: each noisy window gets its own scale, uniform '
                           'in [0, S] (S = --noise-scale), instead of S')
@@ -115,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers, resume=args.resume, progress=not args.no_progress,
             augment=parse_augmentations(args.augment), noise_scale=args.noise_scale,
             noise_fraction=args.noise_fraction, noise_uniform=args.noise_uniform,
-            noise_level_input=args.noise_level_input,
+            noise_level_input=args.noise_level_input, noise_base_scale=args.noise_base_scale,
             max_steps=args.max_steps)
         if args.stride < 1:
             raise ValueError(f'invalid stride: {args.stride}')

@@ -134,12 +134,13 @@ def augment_batch(windows: np.ndarray, length: int, augmentations: Sequence[str]
     return random_rotation(batch, rng)
 
 
-def input_noise(shape: Tuple[int, ...], rng: np.random.Generator, scale: float = 1.0
-                ) -> np.ndarray:
+def input_noise(shape: Tuple[int, ...], rng: np.random.Generator, scale: float = 1.0,
+                base_scale: float = 1.0) -> np.ndarray:
     """Gaussian sensor noise for (..., 66) states: base position in metres, rotations in
-    radians; ``scale`` times NOISE_POSITION_M / NOISE_ROTATION_RAD."""
+    radians; ``scale`` times NOISE_POSITION_M / NOISE_ROTATION_RAD, the base position's
+    ``base_scale`` times more."""
     sigma = np.full(STATE_DIM, NOISE_ROTATION_RAD * scale)
-    sigma[BASE_POS] = NOISE_POSITION_M * scale
+    sigma[BASE_POS] = NOISE_POSITION_M * scale * base_scale
     return rng.standard_normal(shape) * sigma
 
 

@@ -72,6 +72,7 @@ class TrainConfig:
     noise_scale: float = 1.0            # the input noise's sigmas, times the defaults
     noise_fraction: float = 1.0         # share of the windows given the noise (the rest clean)
     noise_uniform: bool = False         # each noisy window's scale uniform in [0, noise_scale]
+    noise_base_scale: float = 1.0       # the base position's noise, times the rest's
     max_steps: Optional[int] = None
 
     def __post_init__(self):
@@ -82,7 +83,9 @@ class TrainConfig:
                   'val_every': self.val_every >= 1, 'workers': self.workers >= 0,
                   'position_weight': self.position_weight >= 0,
                   'noise_scale': self.noise_scale > 0 and math.isfinite(self.noise_scale),
-                  'noise_fraction': 0 < self.noise_fraction <= 1}
+                  'noise_fraction': 0 < self.noise_fraction <= 1,
+                  'noise_base_scale': self.noise_base_scale >= 0
+                  and math.isfinite(self.noise_base_scale)}
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f'invalid {name}: {getattr(self, name)!r}')
@@ -153,10 +156,11 @@ class _EpochBatches(Dataset):
     def __init__(self, windows: np.ndarray, batches: List[List[int]], seed: int,
                  epoch: int, rank: int, start: int, length: int = 0,
                  augment: Sequence[str] = (), observed: int = 0, noise_scale: float = 1.0,
-                 noise_fraction: float = 1.0, noise_uniform: bool = False):
+                 noise_fraction: float = 1.0, noise_uniform: bool = False,
+                 noise_base_scale: float = 1.0):
         self.windows, self.batches = windows, batches
         self.noise_scale, self.noise_fraction = noise_scale, noise_fraction
-        self.noise_uniform = noise_uniform
+        self.noise_uniform, self.noise_base_scale = noise_uniform, noise_base_scale
         self.seed, self.epoch, self.rank, self.start = seed, epoch, rank, start
         self.length = length or windows.shape[1]
         self.augment, self.observed = tuple(augment), observed
@@ -172,7 +176,8 @@ class _EpochBatches(Dataset):
         if 'noise' not in self.augment:
             return clean, clean
         noisy = batch.copy()
-        noise = input_noise(noisy[:, :self.observed].shape, rng, self.noise_scale)
+        noise = input_noise(noisy[:, :self.observed].shape, rng, self.noise_scale,
+                            self.noise_base_scale)
         if self.noise_fraction < 1:
             # Clean windows among noisy ones: the network can tell a clean history
             # (mocap) from a jittery one (a tracker) and need not smooth the former.
@@ -196,6 +201,8 @@ def _noise_label(config: 'TrainConfig') -> str:
     label = 'noise' if config.noise_scale == 1 else f'noise x {config.noise_scale:g}'
     if config.noise_uniform:
         label = f'noise x U(0, {config.noise_scale:g})'
+    if config.noise_base_scale != 1:
+        label += f' (base x {config.noise_base_scale:g})'
     if config.noise_fraction < 1:
         label += f' on {config.noise_fraction:g} of the windows'
     return label
@@ -393,7 +400,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             batches = epoch_batches(len(train_windows), config.batch, config.seed, epoch, ctx)
             data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch,
                                  length, config.augment, config.observed, config.noise_scale,
-                                 config.noise_fraction, config.noise_uniform)
+                                 config.noise_fraction, config.noise_uniform,
+                                 config.noise_base_scale)
             loader = DataLoader(data, batch_size=None, shuffle=False,
                                 num_workers=config.workers,
                                 persistent_workers=False)

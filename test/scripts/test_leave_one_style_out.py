@@ -43,6 +43,10 @@ def test_noise_items_become_train_options(loso):
     assert args[args.index('--noise-scale') + 1] == '2'
     assert args[args.index('--noise-fraction') + 1] == '0.75'
     assert {'--noise-uniform', '--velocity-skip', '--noise-level-input'} <= set(args)
+    base = loso.training_arguments('mirror,noise0.5b0+skip')
+    assert base[args.index('--augment') + 1] == 'mirror,noise'
+    assert base[base.index('--noise-base-scale') + 1] == '0'
+    assert base[base.index('--noise-scale') + 1] == '0.5'
     plain = loso.training_arguments('all')
     assert plain[:2] == ['--augment', 'all'] and '--noise-uniform' not in plain
     assert '--noise-scale' not in plain and '--velocity-skip' not in plain
@@ -59,3 +63,5 @@ def test_arguments_are_accepted_by_hmp_train(loso):
                                + loso.training_arguments('mirror,noise2u@0.75+skip+level'))
     assert parsed.noise_uniform and parsed.noise_level_input and parsed.velocity_skip
     assert parsed.noise_scale == 2 and parsed.noise_fraction == 0.75
+    assert parser.parse_args(['--data', 'x', '--out', 'm.safetensors', '--noise-base-scale', '0']
+                             ).noise_base_scale == 0

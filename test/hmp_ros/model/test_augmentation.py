@@ -153,3 +153,25 @@ def test_uniform_noise_gives_each_window_its_own_level(make_windows):
     label = augmentation_label(TrainConfig(out='m.safetensors', augment=('noise',),
                                            noise_scale=2.0, noise_uniform=True))
     assert label == 'rotation, noise x U(0, 2)'
+
+
+def test_the_base_noise_scales_on_its_own(make_windows):
+    from hmp_ros.model.training import TrainConfig, _EpochBatches, augmentation_label
+
+    windows = canonical_windows(make_windows(64, 60))
+
+    def noise(base_scale):
+        data = _EpochBatches(windows, [list(range(64))], seed=0, epoch=0, rank=0, start=0,
+                             length=60, augment=('noise',), observed=30,
+                             noise_base_scale=base_scale)
+        clean, noisy = data[0]
+        return (noisy - clean)[:, :30].double()
+
+    none, half, full = noise(0.0), noise(0.5), noise(1.0)
+    assert none[..., :3].abs().max() == 0 and none[..., 3:].std() == pytest.approx(0.005, rel=0.05)
+    assert half[..., :3].std() == pytest.approx(0.001, rel=0.1)
+    torch.testing.assert_close(half[..., 3:], full[..., 3:])     # the rotations' noise unchanged
+    with pytest.raises(ValueError, match='noise_base_scale'):
+        TrainConfig(out='model.safetensors', noise_base_scale=-1.0)
+    assert augmentation_label(TrainConfig(out='m.safetensors', augment=('noise',),
+                                          noise_base_scale=0.0)) == 'rotation, noise (base x 0)'
