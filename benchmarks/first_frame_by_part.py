@@ -39,16 +39,6 @@ PARTS = {'base_horizontal_m': slice(0, 2), 'base_vertical_m': slice(2, 3),
          'base_rotation_rad': slice(3, 6), 'joints_rad': slice(6, 66)}
 
 
-def windows_of(data: Path, style, observed: int, horizon: int) -> np.ndarray:
-    split = 'test' if style is None else 'train'
-    motions = dataset.load_motions([data], split=split, progress=False)
-    if style is not None:
-        motions = [m for m in motions if dataset.style_of(m.name) == style]
-    if not motions:
-        raise SystemExit(f'no clips of style {style!r} in {data}')
-    return dataset.make_windows(motions, observed, horizon, stride=10, dtype=np.float64)
-
-
 def by_part(predicted: np.ndarray, truth: np.ndarray) -> dict:
     """Mean over windows of each part's error norm on the first predicted frame."""
     return {name: float(np.linalg.norm(predicted[:, 0, sl] - truth[:, 0, sl], axis=-1).mean())
@@ -64,9 +54,13 @@ def main(argv=None) -> int:
     parser.add_argument('--out', type=Path, default=None)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    try:
+        motions = dataset.scoring_motions([args.data], args.style, progress=False)
+    except dataset.DataError as error:
+        parser.error(str(error))
     predictor = MotionPredictor.from_checkpoint(args.model)
     observed, horizon = predictor.observed, max(FRAMES)
-    windows = windows_of(args.data, args.style, observed, horizon)
+    windows = dataset.make_windows(motions, observed, horizon, stride=10, dtype=np.float64)
     history, truth = windows[:, :observed], windows[:, observed:]
     network = np.concatenate([predictor.predict(history[i:i + 512], horizon).double().numpy()
                               for i in range(0, len(history), 512)])

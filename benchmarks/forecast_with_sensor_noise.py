@@ -73,13 +73,10 @@ def main(argv=None) -> int:
         parser.error(f'{args.model}: no such checkpoint')
     torch.set_num_threads(args.threads)
 
-    if args.style:
-        motions = [m for m in dataset.load_motions([args.data], split='train')
-                   if dataset.style_of(m.name) == args.style and not m.is_test]
-        if not motions:
-            parser.error(f'no training-split clips of style {args.style!r}')
-    else:
-        motions = dataset.load_motions([args.data], split='test')
+    try:
+        motions = dataset.scoring_motions([args.data], args.style)
+    except dataset.DataError as error:
+        parser.error(str(error))
     methods = forecasters(args.model)
     rows = {}
     for scale in scales:

@@ -244,6 +244,21 @@ def load_motions(paths: Iterable[os.PathLike | str], cache_dir: Optional[os.Path
     return motions
 
 
+def scoring_motions(paths: Iterable[os.PathLike | str], style: Optional[str] = None,
+                    progress: bool = True, cache_dir: Optional[os.PathLike] = None
+                    ) -> List[Motion]:
+    """The clips a model is scored on: the test split, or with ``style`` the
+    training-split clips of that style (what a leave-one-style-out fold held
+    out). A style without clips raises DataError."""
+    if style is None:
+        return load_motions(paths, cache_dir, progress, split='test')
+    motions = [m for m in load_motions(paths, cache_dir, progress, split='train')
+               if style_of(m.name) == style]
+    if not motions:
+        raise DataError(f'no training-split clips of style {style!r}')
+    return motions
+
+
 # ---------------------------------------------------------------------- windows
 def pad_start(sequence: np.ndarray, length: int) -> np.ndarray:
     """Hold the first frame so the sequence has at least ``length`` frames."""

@@ -125,8 +125,7 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
 
 
 def score_fold(args, style: str, checkpoint: Path) -> dict:
-    motions = [m for m in dataset.load_motions([args.data], split='train')
-               if dataset.style_of(m.name) == style and not m.is_test]
+    motions = dataset.scoring_motions([args.data], style)
     result = run_forecast(motions, forecasters(checkpoint), horizons_ms=HORIZONS_MS)
     result['style'] = style
     result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)

@@ -103,3 +103,24 @@ def test_still_start_prepends_rest_only_to_clips_that_start_at_rest():
     first = padded[(index[:, 0] == 0) & (index[:, 1] == 0)][0]
     np.testing.assert_allclose(first[:30], np.repeat(first[:1], 30, axis=0))   # held still
     np.testing.assert_allclose(first[29], rest.expmap[0], atol=1e-6)
+
+
+def test_scoring_motions_are_the_test_split_or_one_styles_training_clips(tmp_path):
+    from pathlib import Path
+    names = shared_data.archive_members('walk')
+
+    def pick(test: bool, style: str, count: int):
+        chosen = [n for n in names if is_test_file(Path(n).stem) == test
+                  and dataset.style_of(Path(n).stem) == style]
+        return shared_data.stable_pick(chosen, count, 'scoring')
+
+    clips = tmp_path / 'clips'
+    for member in (pick(False, 'elderly', 2), pick(False, 'normal', 1), pick(True, 'elderly', 1)):
+        shared_data.extract('walk', member, clips)
+    test_split = dataset.scoring_motions([clips], progress=False, cache_dir=tmp_path)
+    assert [m.is_test for m in test_split] == [True]
+    elderly = dataset.scoring_motions([clips], 'elderly', progress=False, cache_dir=tmp_path)
+    assert len(elderly) == 2
+    assert all(dataset.style_of(m.name) == 'elderly' and not m.is_test for m in elderly)
+    with pytest.raises(DataError, match="style 'sleepy'"):
+        dataset.scoring_motions([clips], 'sleepy', progress=False, cache_dir=tmp_path)
