@@ -48,10 +48,11 @@ the rest of the body less (reaching body error 0.87 x the network's against
 With ``noise_level_input`` every encoder step also reads one number, the
 observed history's noise level ``ν`` (:func:`noise_level`: the median over
 the rotation channels of the RMS third difference in time, on a log scale),
-and every decoder step reads 0 there. Trained on histories with and without
-sensor noise, the network can then tell a clean capture, whose last velocity
-it should trust, from a jittery tracker stream, which it should smooth: a
-network without it smooths both (README, "Forecasting").
+and every decoder step reads 0 there, so that a network trained on
+histories with and without sensor noise can tell a clean capture from a
+jittery tracker stream. An option for experiments, off in the shipped
+model: on held-out styles it forecast worse than without it (the model
+card, "Telling the network how noisy its history is").
 """
 
 from __future__ import annotations
