@@ -47,9 +47,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                        help='add the fed velocity to the network output (predict a change '
                             'of velocity); off = the paper')
     model.add_argument('--noise-level-input', action='store_true',
-                       help="feed the network its history's noise level, so that it can "
-                            'smooth a jittery tracker and trust clean capture (use with '
-                            '--noise-uniform); off = the paper')
+                       help="feed the encoder its history's noise level (an experiment: "
+                            'on held-out styles it forecast worse, see the model card; use '
+                            'with --noise-uniform); off = the paper')
 
     opt = parser.add_argument_group('optimisation')
     opt.add_argument('--epochs', type=int, default=10, help='passes over the windows (10)')
