@@ -30,6 +30,7 @@ NOISE_FRACTION=${NOISE_FRACTION:-1}   # share of windows given the input noise (
 NOISE_SCALE=${NOISE_SCALE:-1}         # the noise's sigmas, times 2 mm / 0.005 rad (with NOISE_UNIFORM=1: the largest)
 NOISE_UNIFORM=${NOISE_UNIFORM:-0}     # 1: each noisy window's scale uniform in [0, NOISE_SCALE]
 NOISE_LEVEL_INPUT=${NOISE_LEVEL_INPUT:-0}   # 1: the network reads its history's noise level
+POSITION_WEIGHT=${POSITION_WEIGHT:-1}       # the loss's base-position term (1: the paper; the model card's pw30: 30)
 HIDDEN=${HIDDEN:-256}     # GRU units per layer
 LAYERS=${LAYERS:-3}
 SHIP_TO=${SHIP_TO-models/hmp_default.safetensors}    # where the best checkpoint is copied (SHIP_TO= : nowhere)
@@ -42,7 +43,7 @@ if [ "$NOISE_LEVEL_INPUT" = 1 ]; then EXTRA+=(--noise-level-input); fi
     --hidden "$HIDDEN" --layers "$LAYERS" --velocity-skip --batch 64 --lr 1e-3 --epochs 100 \
     --val-fraction 0.1 --val-every 500 --seed 0 --device cpu --threads "$THREADS" --no-progress \
     --still-start --augment "$AUGMENT" --noise-fraction "$NOISE_FRACTION" --noise-scale "$NOISE_SCALE" \
-    --max-steps "$STEPS" "${EXTRA[@]}"
+    --position-weight "$POSITION_WEIGHT" --max-steps "$STEPS" "${EXTRA[@]}"
 
 if [ -n "$SHIP_TO" ]; then
     cp "$RUN_DIR/hmp_default.safetensors" "$SHIP_TO"
