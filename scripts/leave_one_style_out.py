@@ -137,9 +137,8 @@ def reach_fold(args, style: str, checkpoint: Path, plots: Path) -> dict:
     """The reaching experiment on the held-out style's training-split raise-up clips."""
     from hmp_ros.evaluation import experiments
 
-    motions = [m for m in dataset.load_motions([args.data], split='train', progress=False)
-               if dataset.style_of(m.name) == style and not m.is_test
-               and dataset.content_of(m.name).startswith('raise-up')]
+    motions = [m for m in dataset.scoring_motions([args.data], style, progress=False)
+               if dataset.content_of(m.name).startswith('raise-up')]
     staged = argparse.Namespace(out=plots, max_windows=args.reaching,
                                 config=None)
     result = experiments.run('reaching', motions, checkpoint, staged)

@@ -198,9 +198,10 @@ def augmentation_label(config: 'TrainConfig', rotation: str = 'rotation') -> str
 
 def _noise_label(config: 'TrainConfig') -> str:
     """'noise', with its scale and the share of windows it is on where not 1."""
-    label = 'noise' if config.noise_scale == 1 else f'noise x {config.noise_scale:g}'
     if config.noise_uniform:
         label = f'noise x U(0, {config.noise_scale:g})'
+    else:
+        label = 'noise' if config.noise_scale == 1 else f'noise x {config.noise_scale:g}'
     if config.noise_base_scale != 1:
         label += f' (base x {config.noise_base_scale:g})'
     if config.noise_fraction < 1:
@@ -288,6 +289,8 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
 
     # Model, statistics, optimiser -- or all of them from a resume checkpoint.
     resume_state: Dict[str, Any] = {}
+    asked = NetworkConfig(config.hidden, config.layers, config.velocity_skip,
+                          config.noise_level_input)
     if config.resume is not None:
         ckpt = load_checkpoint(config.resume)
         if ckpt.resume is None or ckpt.optimizer_state is None:
@@ -298,16 +301,13 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
                              f'{ckpt.spec.predicted} frames, asked for {config.observed}+'
                              f'{config.predicted}')
         net_config, normalization = ckpt.spec.network, ckpt.spec.normalization
-        asked = NetworkConfig(config.hidden, config.layers, config.velocity_skip,
-                              config.noise_level_input)
         if net_config != asked:
             _log(ctx, f'resume: using the checkpoint network {net_config} (not {asked})')
         torch.manual_seed(config.seed)
         net = ckpt.network()
         resume_state = ckpt.resume
     else:
-        net_config = NetworkConfig(config.hidden, config.layers, config.velocity_skip,
-                                   config.noise_level_input)
+        net_config = asked
         normalization = normalization_from(train_windows, config.seed, config.stats_windows)
         if ctx.enabled:  # identical on all ranks by construction; make it certain
             stats = torch.from_numpy(np.concatenate([normalization.state_mean, normalization.state_std,
