@@ -108,8 +108,12 @@ def main(argv=None) -> int:
     parser.add_argument('--setup', action='append', default=None, metavar='NAME:key=value,...',
                         help='instead of the four set-ups: solver overrides (repeatable); '
                              'the key prepare=0 turns the preparation phase off')
+    parser.add_argument('--stride', type=int, default=1, metavar='N',
+                        help='a cycle on every N-th frame, as a node at 30 / N Hz (1)')
     parser.add_argument('--out', type=Path, default=None)
     args = parser.parse_args(argv)
+    if args.stride < 1:
+        parser.error('--stride must be at least 1')
     torch.set_num_threads(1)
     predictor = MotionPredictor.from_checkpoint(models_path('hmp_default.safetensors'))
     clips = bench_data.reaching_clips(args.data, args.clips, predictor.rate)
@@ -130,7 +134,8 @@ def main(argv=None) -> int:
         for name in configs:
             config, prepare = configs[name]
             runs[name].append(cycles.goal_cycles(predictor, [clip], config, args.cycles, 30,
-                                                 args.reference_every, prepare=prepare))
+                                                 args.reference_every, prepare=prepare,
+                                                 stride=args.stride))
         print(f'[side by side] clip {n + 1}/{len(clips)}', file=sys.stderr, flush=True)
     result = {name: summary(r) for name, r in runs.items()}
     if args.reference_every:
@@ -158,11 +163,12 @@ def main(argv=None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / 'side_by_side.json').write_text(json.dumps(
             {'clips': len(clips), 'budget_s': args.budget, 'reference_every': args.reference_every,
+             'stride': args.stride,
              'setups': result}, indent=1))
         (args.out / 'README.md').write_text(
             '# Goal cycles side by side\n\n`benchmarks/goal_cycles_side_by_side.py --clips '
             f'{args.clips} --cycles {args.cycles} --budget {args.budget:g} --reference-every '
-            f'{args.reference_every}' + ''.join(f' --setup {t}' for t in args.setup or []) +
+            f'{args.reference_every} --stride {args.stride}' + ''.join(f' --setup {t}' for t in args.setup or []) +
             '`: each clip through each set-up in turn, one torch thread, '
             'nothing else of the project running.\n\n' + text + '\n')
     return 0

@@ -102,6 +102,18 @@ solver:
   # by as much as the residual near convergence (bench clips: cycles 9 ms faster at
   # the median, goal error 2.6 x as large).
   speculative_step: false
+  # Gauss-Newton, goal-only problems, online: correct the carried goal rows in the
+  # rollout that evaluates the start point, by probes along the rows times each of
+  # this many time profiles (t/T)^p and along delta (3 x profiles + 1 more batch
+  # rows): the rows are then exact on that span. The network's sensitivity moves
+  # between cycles mostly in how it spreads over the horizon, which the profiles
+  # follow. Side by side on the bench's 12 reaching clips at 10 Hz (50 ms a solve,
+  # docs/results/bench/carried_probes): cost_ratio 3.42 -> 2.68, goal error p90
+  # 42 -> 19 mm, in the same cycle time; at 30 Hz (25 ms) they add 5-8 ms a cycle,
+  # so they are used only where wall_time is at least carried_probes_min_budget
+  # (or unset). 0 = off.
+  carried_probes: 3
+  carried_probes_min_budget: 0.04   # s
   # Gauss-Newton, goal-only problems, online: a person's first goal cycle (no warm
   # start, so no rows to carry) needs an exact linearisation and a trial, about
   # 1.4 linearisations (31 ms here). 'solve': make them in the cycle, whatever the

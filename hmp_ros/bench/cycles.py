@@ -145,7 +145,7 @@ class GoalRun:
 def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: OptimizationConfig,
                 max_cycles: int, horizon: int = 30, reference_every: int = 0,
                 progress: Progress = _quiet, label: str = 'goal',
-                prepare: bool = True) -> GoalRun:
+                prepare: bool = True, stride: int = 1) -> GoalRun:
     """Stream every clip into an ``OnlinePredictor(optimise=True)``; each cycle
     the goal is the true position of the clip's goal key point at frame
     t + horizon (the end of the predicted horizon), as a probe would send it.
@@ -155,7 +155,11 @@ def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Optim
     Every ``reference_every``-th cycle (0: none) is kept as a :class:`GoalProblem`.
     With ``prepare`` each cycle is followed, after its prediction is out, by the
     predictor's preparation phase (:meth:`OnlinePredictor.prepare`), timed apart.
+    ``stride`` n: a cycle on every n-th frame only (a node at rate / n Hz; every
+    frame still enters the history), so each warm start is n frames old.
     """
+    if stride < 1:
+        raise ValueError(f'stride must be at least 1, got {stride}')
     run = GoalRun()
     per_clip = max(1, math.ceil(max_cycles / max(1, len(clips))))
     count = 0
@@ -165,10 +169,13 @@ def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Optim
         goals = clip.goal_points()
         goal_index = KEY_POINT_INDEX[clip.goal_key_point]
         done = 0
+        previous = None           # the frame of the clip's last cycle
         for i in range(len(clip) - horizon):      # the goal frame i + horizon exists
             online.add(int(clip.stamps_ns[i]), clip.states[i])
-            if i < clip.first_cycle or not online.ready():
+            if i < clip.first_cycle or not online.ready() \
+                    or (previous is not None and i - previous < stride):
                 continue
+            previous = i
             goal = goals[i + horizon]
             online.set_goal(goal)
             prediction = online.step()

@@ -83,6 +83,10 @@ class SolverConfig:
     speculative_step: bool = False          # goal-only problems, online: the carried step's trials
                                             # from the expected goal point, in the start point's
                                             # rollout (one pass less; less converged)
+    carried_probes: int = 3                 # goal-only problems, online: time profiles of the probes
+                                            # that correct carried rows in the start point's
+                                            # rollout (3 x profiles + 1 batch rows); 0 = off
+    carried_probes_min_budget: float = 0.04  # s: probes only with no wall_time or one this long
     cold_start: str = 'solve'               # goal-only problems, online: a first cycle (no warm
                                             # start, no rows) 'solve's as any other, or 'defer's its
                                             # linearisation to after publication; 'auto': defers
@@ -241,8 +245,10 @@ def _check(cls, name, value, key):
         if name in ('max_evaluations', 'wall_time', 'max_robot_step') and value is None:
             return None
         integer = name in ('max_iterations', 'max_evaluations', 'history_size', 'joint_rounds',
-                           'secant_steps', 'carried_cycles')
-        return _number(value, key, positive=name not in ('damping', 'secant_steps', 'carried_cycles'),
+                           'secant_steps', 'carried_cycles', 'carried_probes')
+        return _number(value, key, positive=name not in ('damping', 'secant_steps', 'carried_cycles',
+                                                         'carried_probes',
+                                                         'carried_probes_min_budget'),
                        nonnegative=True, integer=integer)
     # OptimizationConfig scalars
     if name == 'smoothness':

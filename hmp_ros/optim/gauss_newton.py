@@ -30,6 +30,11 @@ steps what L-BFGS reaches in tens of evaluations. Here
 * the step solves (D_0 + mu I + U^T U) d = -g by the Woodbury identity: only
   an m x m system for m residual rows, whatever the number of variables.
 
+Online, a goal-only cycle can start from the goal rows an earlier cycle ended
+with (carried rows: one plain rollout instead of a forward and backward
+pass); probes in that rollout (``carried_probes``) correct them where the
+network's sensitivity moved (:func:`_probe_directions`).
+
 A step is kept when the cost evaluated at the new point (one plain rollout)
 is lower, and mu shrinks; otherwise mu grows and the step is solved again.
 Budgets: ``max_iterations`` linearisations, ``max_evaluations`` rollouts
@@ -550,6 +555,10 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
             and bool(torch.isfinite(goal_rows).all()):
         carried = goal_rows.to(torch.float64)
+    # Probes widen the start point's batch (a few ms on a 2-core CPU): only where
+    # the budget has room for them (solver.carried_probes_min_budget).
+    probes = config.carried_probes if config.wall_time is None \
+        or config.wall_time >= config.carried_probes_min_budget else 0
     speculated = None
     if carried is not None and goal_point is not None and config.speculative_step:
         point = torch.as_tensor(goal_point, dtype=torch.float64).reshape(-1)
@@ -627,7 +636,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 t_eval = time.perf_counter() - t0
                 carried = None
             elif from_carried:
-                lin = _carried_linearisation(problem, layout, prior, zz, v, carried)
+                lin = _carried_linearisation(problem, layout, prior, zz, v, carried, probes)
                 t_eval = time.perf_counter() - t0
                 carried = None
             else:
@@ -836,17 +845,99 @@ def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
 
 
 def _carried_linearisation(problem: 'MotionProblem', layout: _Layout, prior: _Prior, z,
-                           v: torch.Tensor, rows: torch.Tensor) -> _Linearisation:
+                           v: torch.Tensor, rows: torch.Tensor,
+                           probes: int = 0) -> _Linearisation:
     """The model at ``v`` from carried goal rows: one plain rollout (batched with
-    the network's own prediction when the task lacks it), no backward pass."""
+    the network's own prediction when the task lacks it), no backward pass.
+
+    With ``probes`` (``solver.carried_probes``, the number of time profiles) the
+    same batched rollout also evaluates ``v`` moved along each of the
+    directions of :func:`_probe_directions`, and the rows are corrected (least
+    change) to reproduce the goal point's measured change along every one of
+    them: on their span the model is then exact to the probes' secant. The
+    batch rows cost far less than a pass of their own (the weights bound a
+    step, not the batch).
+    """
     delta = layout.delta(z.detach().to(problem.dtype))
+    directions, length = (None, 0.0) if probes <= 0 else \
+        _probe_directions(problem, layout, rows, v, probes)
+    batch = delta.unsqueeze(0)
+    if directions is not None:
+        moved = [layout.delta(layout.split(v + length * q)[0].to(problem.dtype))
+                 for q in directions]
+        batch = torch.cat((batch, torch.stack(moved)))
     with torch.no_grad():
-        states = _rollout_with_reference(problem.human, delta.unsqueeze(0))[0]
-        ev = _detached(problem.evaluate({'delta': delta}, human_states=states.to(problem.dtype)))
+        states = _rollout_with_reference(problem.human, batch)
+        ev = _detached(problem.evaluate({'delta': delta},
+                                        human_states=states[0].to(problem.dtype)))
+        if directions is not None:
+            rows = _probed_rows(problem, rows, directions, length, states)
     model = _model_at(problem, layout, prior, rows, ev, v)
     if model is None:
         raise _Fallback('non-finite carried goal model')
     return model
+
+
+# How far a probe moves the goal point by the carried rows' prediction (m): about
+# the goal error a carried cycle starts from, so that the secant spans the step to
+# come; far above the float32 rollout's rounding (about 1e-6 m).
+PROBE_MOVE = 0.01
+
+
+def _probe_directions(problem: 'MotionProblem', layout: _Layout, rows: torch.Tensor,
+                      v: torch.Tensor, profiles: int) -> Tuple[Optional[torch.Tensor], float]:
+    """(k, n) orthonormal probe directions and their common length.
+
+    The directions span ``v`` and the carried rows times each time profile
+    (t / T)^p, p = 0 .. ``profiles`` - 1, over delta's steps. The step of a
+    goal-only model lies in span(v, rows); the network's sensitivity to delta
+    changes from one cycle to the next mostly in how it is spread over the
+    horizon's steps (measured: the shifted rows of the previous frame have a
+    cosine of 0.94-0.98 with the new ones, the kinematic part of the rows does
+    not change), which the profiles let the probes follow.
+
+    The length is the one at which the most sensitive direction moves the goal
+    point by :data:`PROBE_MOVE` by the rows' prediction, capped so that no entry
+    of delta moves by more than :data:`MAX_DELTA_STEP`: one length for all, so
+    that the directions the goal point hardly sees stay near ``v`` too, where
+    their secant is the tangent. (None, 0) when the span is empty.
+    """
+    columns = [rows[i] for i in range(rows.shape[0])]
+    if profiles > 1:
+        t = torch.linspace(0, 1, layout.knots, dtype=torch.float64)
+        for power in range(1, profiles):
+            weight = (t ** power).repeat_interleave(len(layout.channels))
+            columns += [rows[i] * weight for i in range(rows.shape[0])]
+    if bool(v.abs().max() > 0):
+        columns.append(v)
+    basis, triangle = torch.linalg.qr(torch.stack(columns, dim=1))
+    size = triangle.diagonal().abs()
+    keep = size > 1e-9 * float(size.max())
+    if not bool(keep.any()):
+        return None, 0.0
+    directions = basis[:, keep].T.contiguous()                 # (k, n)
+    scale = math.sqrt(2 * problem.config.weights.goal)
+    sensitivity = float(torch.linalg.matrix_norm(rows, ord=2)) / scale   # m per unit
+    cap = MAX_DELTA_STEP / max(max(layout.largest_delta(q) for q in directions), 1e-12)
+    length = min(PROBE_MOVE / sensitivity, cap) if sensitivity > 0 else cap
+    return directions, length
+
+
+def _probed_rows(problem: 'MotionProblem', rows: torch.Tensor, directions: torch.Tensor,
+                 length: float, states: torch.Tensor) -> torch.Tensor:
+    """``rows`` corrected so that rows @ q_i is the measured secant of the goal
+    point along each probe direction q_i (``states``: row 0 at v, row 1 + i at
+    v + h q_i): rows + (D - rows Q^T) Q, the least change that does it."""
+    human = problem.human
+    dims = problem._human_goal.numel()
+    k = directions.shape[0]
+    last = human.key_points_fn(states[:k + 1, -1]).to(torch.float64)   # (1 + k, 9, 3)
+    points = last[:, human.goal_index, :dims]
+    scale = math.sqrt(2 * problem.config.weights.goal)
+    secants = scale * (points[1:] - points[:1]) / length              # (k, dims)
+    if not bool(torch.isfinite(secants).all()):
+        return rows
+    return rows + (secants.T - rows @ directions.T) @ directions
 
 
 def _solve_blocks(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],

@@ -191,6 +191,19 @@ def test_goal_cycles_rebuild_the_online_problem(predictor):
     assert reference['network_mismatch'] < 1e-6
 
 
+def test_goal_cycles_with_a_stride_cycle_every_nth_frame(predictor):
+    # As a node at 10 Hz on a 30 Hz stream: every frame enters the history, a cycle
+    # runs on every third, and its warm start is three frames old.
+    clip = shipped_clips(1)[0]
+    config = OptimizationConfig.default().with_solver(wall_time=0.05)
+    run = bench_cycles.goal_cycles(predictor, [clip], config, 3, reference_every=1, stride=3)
+    frames = [p.frame for p in run.problems]
+    assert len(run.cycle_ms) == 3 and np.diff(frames).tolist() == [3, 3]
+    assert frames[0] == predictor.observed - 1
+    with pytest.raises(ValueError, match='stride'):
+        bench_cycles.goal_cycles(predictor, [clip], config, 3, stride=0)
+
+
 def test_reaching_clips_contain_their_window_and_goal():
     from hmp_ros.dataset import load_motions
     from hmp_ros.evaluation.experiments import reaching_windows

@@ -169,10 +169,22 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     # Off, or with rows that point the wrong way: a linearisation (a backward pass).
     _, counting = second(first.goal_rows, cfg.with_solver(carried_cycles=0))
     assert counting.backward_passes == 1
-    wrong, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4))
+    unprobed = cfg.with_solver(carried_probes=0)
+    wrong, counting = second(-first.goal_rows, unprobed.with_solver(max_evaluations=4))
     assert counting.backward_passes == 1 and wrong.iterations == 1
     assert wrong.linearisations == 1
     assert wrong.cost_final < wrong.cost_initial
+    # The probes (on by default) measure the goal point's change along the rows'
+    # span in the start point's pass, so even rows pointing the wrong way are put
+    # right there: no backward pass, and the cost falls as with the true rows.
+    probed, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4))
+    assert counting.backward_passes == 0 and counting.passes == 2
+    assert probed.linearisations == 0
+    assert probed.cost_final < 0.5 * probed.cost_initial, (probed.cost_initial, probed.cost_final)
+    # A budget below solver.carried_probes_min_budget: no probes, so a linearisation.
+    _, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4, wall_time=10.0,
+                                                           carried_probes_min_budget=20.0))
+    assert counting.backward_passes == 1
 
 
 def test_the_first_pass_also_gives_the_network_prediction(shipped, make_history, key_points):
@@ -286,8 +298,9 @@ def test_a_speculative_carried_step_costs_one_pass(shipped, make_history, key_po
     # trials ride in the pass that evaluates the start point: one rollout in all,
     # and the same decrease as the step taken after it (two rollouts).
     roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
+    # Without probes: the speculative step takes the carried rows as they are.
     cfg = GN.with_solver(max_iterations=1, max_evaluations=2, secant_steps=0,
-                         speculative_step=True)
+                         speculative_step=True, carried_probes=0)
     first = solve(roll, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
     moved = goal + np.array([0.02, 0.0, 0.0])
     network = roll.predict(30)
@@ -346,3 +359,32 @@ def test_a_costlier_base_position_moves_the_base_less_at_the_reference_optimum(
     # A goal on the pelvis is the base's to carry: the plain ||delta||^2.
     pelvis = HumanTask(roll, key_points, 20, goal=goal, goal_index=PELVIS)
     assert MotionProblem(weighted, pelvis).control_weights is None
+
+
+def test_probes_make_stale_goal_rows_exact_on_their_span(shipped, make_history, key_points):
+    # Rows from another history (a slower walk, as a previous cycle's would be) are
+    # corrected by the probes to the goal point's true derivative along their span
+    # and delta's, and end closer to the exact rows at the new point.
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
+    stale_roll = shipped.prepare(make_history(30, speed=0.02))
+    cfg = GN.with_solver(max_iterations=1, secant_steps=0)
+    task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
+    problem = MotionProblem(cfg, task, dtype=torch.float32)
+    stale_task = HumanTask(stale_roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
+    delta = torch.full((30, 66), 2e-4)
+    stale = gn.goal_rows_at(MotionProblem(cfg, stale_task, dtype=torch.float32), delta, cfg.solver)
+    exact = gn.goal_rows_at(problem, delta, cfg.solver)
+    layout = gn._solve_layout(problem, cfg.solver)
+    z = layout.z_from_delta(delta)
+    v = layout.flat(z, None)
+    directions, length = gn._probe_directions(problem, layout, stale, v, 3)
+    assert directions.shape == (10, 30 * 66) and 0 < length
+    torch.testing.assert_close(directions @ directions.T, torch.eye(10, dtype=torch.float64))
+    probed = gn._carried_linearisation(problem, layout, gn._Prior(layout, problem), z, v, stale,
+                                       3).rows
+    # On the span: the exact rows' derivative, to the secant's curvature.
+    along = (probed - exact) @ directions.T
+    assert float(along.norm()) < 0.05 * float((exact @ directions.T).norm())
+    assert float((probed - exact).norm()) < 0.9 * float((stale - exact).norm())
+    # No profiles (one): the rows and delta only, 4 directions.
+    assert gn._probe_directions(problem, layout, stale, v, 1)[0].shape[0] == 4
