@@ -52,13 +52,15 @@ SAVE_EVERY = 1000
 
 
 DEFAULT_NETWORK = (3, 256)     # layers, hidden: the shipped model's
-NETWORK_FLAGS = {'skip': '--velocity-skip', 'level': '--noise-level-input'}
+NETWORK_FLAGS = {'skip': '--velocity-skip', 'level': '--noise-level-input',
+                 'anchor': '--noise-anchored'}
 
 
 def parse_augment(spec: str) -> Tuple[str, Tuple[str, ...], Tuple[int, int]]:
     """'all+skip+level+3x128' -> ('all', ('--velocity-skip', '--noise-level-input'),
     (3, 128)): the --augment list, then in any order '+skip' (--velocity-skip),
-    '+level' (--noise-level-input), '+pwW' (--position-weight W) and '+LxH'
+    '+level' (--noise-level-input), '+anchor' (--noise-anchored), '+pwW'
+    (--position-weight W) and '+LxH'
     (layers x hidden)."""
     augment, *options = spec.split('+')
     flags, network = [], DEFAULT_NETWORK

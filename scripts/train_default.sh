@@ -30,6 +30,7 @@ NOISE_FRACTION=${NOISE_FRACTION:-1}   # share of windows given the input noise (
 NOISE_SCALE=${NOISE_SCALE:-1}         # the noise's sigmas, times 2 mm / 0.005 rad (with NOISE_UNIFORM=1: the largest)
 NOISE_UNIFORM=${NOISE_UNIFORM:-0}     # 1: each noisy window's scale uniform in [0, NOISE_SCALE]
 NOISE_LEVEL_INPUT=${NOISE_LEVEL_INPUT:-0}   # 1: the network reads its history's noise level
+NOISE_ANCHORED=${NOISE_ANCHORED:-0}         # 1: targets moved by the last observed frame's noise
 POSITION_WEIGHT=${POSITION_WEIGHT:-1}       # the loss's base-position term (1: the paper; the model card's pw30: 30)
 HIDDEN=${HIDDEN:-256}     # GRU units per layer
 LAYERS=${LAYERS:-3}
@@ -38,6 +39,7 @@ mkdir -p "$RUN_DIR"
 EXTRA=()
 if [ "$NOISE_UNIFORM" = 1 ]; then EXTRA+=(--noise-uniform); fi
 if [ "$NOISE_LEVEL_INPUT" = 1 ]; then EXTRA+=(--noise-level-input); fi
+if [ "$NOISE_ANCHORED" = 1 ]; then EXTRA+=(--noise-anchored); fi
 
 "$PYTHON" -m hmp_ros.cli train --data "$HMP_DATA" --out "$RUN_DIR/hmp_default.safetensors" \
     --hidden "$HIDDEN" --layers "$LAYERS" --velocity-skip --batch 64 --lr 1e-3 --epochs 100 \

@@ -71,6 +71,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     opt.add_argument('--noise-base-scale', type=float, default=1.0, metavar='B',
                      help="with --augment noise: the base position's noise, B times the "
                           'default 2 mm (x S); 0 = noise on the rotations only (1)')
+    opt.add_argument('--noise-anchored', action='store_true',
+                     help='with --augment noise: the loss compares the prediction with the '
+                          'clean future moved by the last observed frame\'s noise (the motion '
+                          'from that frame), not with the clean future itself')
     opt.add_argument('--noise-uniform', action='store_true',
                      help='with --augment noise: each noisy window gets its own scale, uniform '
                           'in [0, S] (S = --noise-scale), instead of S')
@@ -119,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             augment=parse_augmentations(args.augment), noise_scale=args.noise_scale,
             noise_fraction=args.noise_fraction, noise_uniform=args.noise_uniform,
             noise_level_input=args.noise_level_input, noise_base_scale=args.noise_base_scale,
-            max_steps=args.max_steps)
+            noise_anchored=args.noise_anchored, max_steps=args.max_steps)
         if args.stride < 1:
             raise ValueError(f'invalid stride: {args.stride}')
         if args.out.suffix not in ('.safetensors', '.pt', '.pth'):

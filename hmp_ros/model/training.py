@@ -73,6 +73,7 @@ class TrainConfig:
     noise_fraction: float = 1.0         # share of the windows given the noise (the rest clean)
     noise_uniform: bool = False         # each noisy window's scale uniform in [0, noise_scale]
     noise_base_scale: float = 1.0       # the base position's noise, times the rest's
+    noise_anchored: bool = False        # targets moved by their last observed frame's noise
     max_steps: Optional[int] = None
 
     def __post_init__(self):
@@ -157,8 +158,9 @@ class _EpochBatches(Dataset):
                  epoch: int, rank: int, start: int, length: int = 0,
                  augment: Sequence[str] = (), observed: int = 0, noise_scale: float = 1.0,
                  noise_fraction: float = 1.0, noise_uniform: bool = False,
-                 noise_base_scale: float = 1.0):
+                 noise_base_scale: float = 1.0, noise_anchored: bool = False):
         self.windows, self.batches = windows, batches
+        self.noise_anchored = noise_anchored
         self.noise_scale, self.noise_fraction = noise_scale, noise_fraction
         self.noise_uniform, self.noise_base_scale = noise_uniform, noise_base_scale
         self.seed, self.epoch, self.rank, self.start = seed, epoch, rank, start
@@ -187,7 +189,18 @@ class _EpochBatches(Dataset):
             # (noise_level_input) learns how much to smooth at each.
             noise *= rng.uniform(0, 1, size=len(batch))[:, None, None]
         noisy[:, :self.observed] += noise
-        return clean, torch.from_numpy(noisy.astype(np.float32))
+        if not self.noise_anchored:
+            return clean, torch.from_numpy(noisy.astype(np.float32))
+        # Anchored: each estimated frame's target is the clean frame moved by the
+        # noise of the observed frame it is extrapolated from (frame t - 1 for the
+        # teacher-forced ones, the last observed frame for the prediction), so the
+        # network learns the motion from there, not to take that frame's noise
+        # out: a denoiser smooths a clean history too, and its first predicted
+        # frame then lags a clean capture.
+        target = batch.copy()
+        target[:, 2:self.observed] += noise[:, 1:self.observed - 1]
+        target[:, self.observed:] += noise[:, self.observed - 1:self.observed]
+        return torch.from_numpy(target.astype(np.float32)), torch.from_numpy(noisy.astype(np.float32))
 
 
 def augmentation_label(config: 'TrainConfig', rotation: str = 'rotation') -> str:
@@ -206,6 +219,8 @@ def _noise_label(config: 'TrainConfig') -> str:
         label += f' (base x {config.noise_base_scale:g})'
     if config.noise_fraction < 1:
         label += f' on {config.noise_fraction:g} of the windows'
+    if config.noise_anchored:
+        label += ', anchored'
     return label
 
 
@@ -401,7 +416,7 @@ def train(config: TrainConfig, train_windows: np.ndarray, val_windows: Optional[
             data = _EpochBatches(train_windows, batches, config.seed, epoch, ctx.rank, start_batch,
                                  length, config.augment, config.observed, config.noise_scale,
                                  config.noise_fraction, config.noise_uniform,
-                                 config.noise_base_scale)
+                                 config.noise_base_scale, config.noise_anchored)
             loader = DataLoader(data, batch_size=None, shuffle=False,
                                 num_workers=config.workers,
                                 persistent_workers=False)

@@ -65,3 +65,7 @@ def test_arguments_are_accepted_by_hmp_train(loso):
     assert parsed.noise_scale == 2 and parsed.noise_fraction == 0.75
     assert parser.parse_args(['--data', 'x', '--out', 'm.safetensors', '--noise-base-scale', '0']
                              ).noise_base_scale == 0
+    anchored = parser.parse_args(['--data', 'x', '--out', 'm.safetensors']
+                                 + loso.training_arguments('all+skip+pw30+anchor'))
+    assert anchored.noise_anchored and anchored.position_weight == 30
+    assert not parsed.noise_anchored

@@ -175,3 +175,27 @@ def test_the_base_noise_scales_on_its_own(make_windows):
         TrainConfig(out='model.safetensors', noise_base_scale=-1.0)
     assert augmentation_label(TrainConfig(out='m.safetensors', augment=('noise',),
                                           noise_base_scale=0.0)) == 'rotation, noise (base x 0)'
+
+
+def test_anchored_targets_carry_the_noise_of_the_frame_they_extrapolate(make_windows):
+    from hmp_ros.model.training import TrainConfig, _EpochBatches, augmentation_label
+
+    windows = canonical_windows(make_windows(64, 60))
+
+    def batch(anchored):
+        return _EpochBatches(windows, [list(range(64))], seed=0, epoch=0, rank=0, start=0,
+                             length=60, augment=('noise',), observed=30,
+                             noise_anchored=anchored)[0]
+
+    clean, noisy = batch(False)
+    target, anchored_noisy = batch(True)
+    torch.testing.assert_close(anchored_noisy, noisy)          # the same input
+    noise = (noisy - clean)[:, :30]
+    moved = target - clean
+    # Teacher-forced frame t (2 .. 29) is extrapolated from observed frame t - 1 ...
+    torch.testing.assert_close(moved[:, 2:30], noise[:, 1:29])
+    # ... and every predicted frame from the last observed one.
+    torch.testing.assert_close(moved[:, 30:], noise[:, 29:30].expand(-1, 30, -1))
+    assert float(noise[:, 29].abs().max()) > 0
+    assert augmentation_label(TrainConfig(out='m.safetensors', augment=('noise',),
+                                          noise_anchored=True)) == 'rotation, noise, anchored'
