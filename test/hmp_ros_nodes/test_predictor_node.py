@@ -149,6 +149,17 @@ def trajectory_for(harness, last_ns):
     return traj if traj is not None and stamp_ns(traj.header.stamp) == last_ns else None
 
 
+def markers_for(harness, last_ns):
+    """The newest key-point markers of the prediction from ``last_ns`` (answers to
+    earlier frames owed one may be published after it, and the markers of a
+    prediction follow its trajectory)."""
+    with harness.lock:
+        for msg in reversed(harness.markers):
+            if msg.markers and stamp_ns(msg.markers[0].header.stamp) == last_ns:
+                return msg
+    return None
+
+
 def test_publishes_predicted_trajectory_key_points_and_diagnostics(context, checkpoint, motion):
     with Running(context, checkpoint, rate_hz=20.0) as run:
         run.stream(motion, 0, 20)
@@ -159,7 +170,8 @@ def test_publishes_predicted_trajectory_key_points_and_diagnostics(context, chec
         assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None), \
             f'no trajectory for the last state; diagnostics {run.harness.last_diagnostic_values()}'
         traj = trajectory_for(run.harness, last)
-        markers = run.harness.latest(run.harness.markers)
+        assert run.wait_for(lambda: markers_for(run.harness, last) is not None)
+        markers = markers_for(run.harness, last)
         assert run.wait_for(lambda: run.harness.last_diagnostic_values().get(
             'last_prediction_stamp_ns') == str(last))
         diag = run.harness.last_diagnostic_values()
