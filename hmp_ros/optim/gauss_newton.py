@@ -863,15 +863,15 @@ def _carried_linearisation(problem: 'MotionProblem', layout: _Layout, prior: _Pr
         _probe_directions(problem, layout, rows, v, probes)
     batch = delta.unsqueeze(0)
     if directions is not None:
-        moved = [layout.delta(layout.split(v + length * q)[0].to(problem.dtype))
-                 for q in directions]
-        batch = torch.cat((batch, torch.stack(moved)))
+        # Goal-only: v is z alone, so the probes' z are rows of (k, K, C).
+        probed_z = (v + length * directions).reshape(-1, layout.knots, len(layout.channels))
+        batch = torch.cat((batch, layout.delta(probed_z.to(problem.dtype))))
     with torch.no_grad():
         states = _rollout_with_reference(problem.human, batch)
         ev = _detached(problem.evaluate({'delta': delta},
                                         human_states=states[0].to(problem.dtype)))
         if directions is not None:
-            rows = _probed_rows(problem, rows, directions, length, states)
+            rows = _probed_rows(problem, rows, directions, length, ev, states[1:])
     model = _model_at(problem, layout, prior, rows, ev, v)
     if model is None:
         raise _Fallback('non-finite carried goal model')
@@ -918,23 +918,21 @@ def _probe_directions(problem: 'MotionProblem', layout: _Layout, rows: torch.Ten
     directions = basis[:, keep].T.contiguous()                 # (k, n)
     scale = math.sqrt(2 * problem.config.weights.goal)
     sensitivity = float(torch.linalg.matrix_norm(rows, ord=2)) / scale   # m per unit
-    cap = MAX_DELTA_STEP / max(max(layout.largest_delta(q) for q in directions), 1e-12)
+    cap = MAX_DELTA_STEP / max(layout.largest_delta(directions), 1e-12)
     length = min(PROBE_MOVE / sensitivity, cap) if sensitivity > 0 else cap
     return directions, length
 
 
 def _probed_rows(problem: 'MotionProblem', rows: torch.Tensor, directions: torch.Tensor,
-                 length: float, states: torch.Tensor) -> torch.Tensor:
+                 length: float, at: Evaluation, probed: torch.Tensor) -> torch.Tensor:
     """``rows`` corrected so that rows @ q_i is the measured secant of the goal
-    point along each probe direction q_i (``states``: row 0 at v, row 1 + i at
-    v + h q_i): rows + (D - rows Q^T) Q, the least change that does it."""
+    point along each probe direction q_i (``at``: the evaluation at v, ``probed``:
+    the states at v + h q_i): rows + (D - rows Q^T) Q, the least change that does it."""
     human = problem.human
     dims = problem._human_goal.numel()
-    k = directions.shape[0]
-    last = human.key_points_fn(states[:k + 1, -1]).to(torch.float64)   # (1 + k, 9, 3)
-    points = last[:, human.goal_index, :dims]
-    scale = math.sqrt(2 * problem.config.weights.goal)
-    secants = scale * (points[1:] - points[:1]) / length              # (k, dims)
+    last = human.key_points_fn(probed[:, -1]).to(torch.float64)       # (k, 9, 3)
+    change = last[:, human.goal_index, :dims] - _goal_point(problem, at)
+    secants = math.sqrt(2 * problem.config.weights.goal) * change / length   # (k, dims)
     if not bool(torch.isfinite(secants).all()):
         return rows
     return rows + (secants.T - rows @ directions.T) @ directions
