@@ -81,12 +81,19 @@ def parse_setup(text: str):
     return name, overrides
 
 
-def summary(runs) -> dict:
+def summary(runs, settle: int = 5) -> dict:
     cat = lambda name: np.concatenate([getattr(r, name) for r in runs]).astype(float)  # noqa: E731
     cycle, compute = cat('cycle_ms'), cat('compute_ms')
     lin, error = cat('linearisations'), cat('goal_error')
+    # A clip's first cycles catch up from a cold start; past them the goal only
+    # moves with the clip, which is what a running node mostly sees.
+    settled = np.concatenate([np.asarray(r.goal_error[settle:], float) for r in runs]
+                             or [np.zeros(0)])
     prepare = [v for r in runs for v in r.prepare_ms]
     return {'cycles': int(cycle.size),
+            'goal_error_settled_p90_mm': float(np.percentile(settled, 90) * 1e3)
+            if settled.size else None,
+            'settle_cycles': settle,
             'cycle_p50_ms': float(np.percentile(cycle, 50)),
             'cycle_p95_ms': float(np.percentile(cycle, 95)),
             'linearising_share': float(np.mean(lin > 0)),
@@ -110,12 +117,17 @@ def main(argv=None) -> int:
                              'the key prepare=0 turns the preparation phase off')
     parser.add_argument('--stride', type=int, default=1, metavar='N',
                         help='a cycle on every N-th frame, as a node at 30 / N Hz (1)')
+    parser.add_argument('--settle', type=int, default=5, metavar='N',
+                        help="the goal error's tail is also given without each clip's first N "
+                             'cycles, the catch-up from a cold start (5)')
+    parser.add_argument('--model', type=Path, default=None,
+                        help='checkpoint (default: the shipped model)')
     parser.add_argument('--out', type=Path, default=None)
     args = parser.parse_args(argv)
     if args.stride < 1:
         parser.error('--stride must be at least 1')
     torch.set_num_threads(1)
-    predictor = MotionPredictor.from_checkpoint(models_path('hmp_default.safetensors'))
+    predictor = MotionPredictor.from_checkpoint(args.model or models_path('hmp_default.safetensors'))
     clips = bench_data.reaching_clips(args.data, args.clips, predictor.rate)
     if not clips:
         parser.error(f'{args.data}: no reaching windows in the test split')
@@ -137,26 +149,32 @@ def main(argv=None) -> int:
                                                  args.reference_every, prepare=prepare,
                                                  stride=args.stride))
         print(f'[side by side] clip {n + 1}/{len(clips)}', file=sys.stderr, flush=True)
-    result = {name: summary(r) for name, r in runs.items()}
+    result = {name: summary(r, args.settle) for name, r in runs.items()}
     if args.reference_every:
         # After every timed cycle, so that the references do not disturb them.
         reference, known = cycles.reference_config(OptimizationConfig.default()), {}
         for name, r in runs.items():
             ratios = cost_ratios(predictor, r, reference, known)
             result[name]['cost_ratio_median'] = float(np.median(ratios)) if ratios else None
+            result[name]['cost_ratio_p75'] = float(np.percentile(ratios, 75)) if ratios else None
+            result[name]['cost_ratio_p90'] = float(np.percentile(ratios, 90)) if ratios else None
             result[name]['cost_ratios'] = len(ratios)
             print(f'[side by side] {name}: {len(ratios)} references', file=sys.stderr, flush=True)
     lines = ['| set-up | cycles | cycle p50 / p95 [ms] | linearising in the cycle | '
              'goal error median / p90 [mm] | preparations | compute per frame mean / p95 [ms] '
-             '| cost_ratio median |',
-             '|---|---|---|---|---|---|---|---|']
+             '| cost_ratio median / p75 / p90 | goal error p90 after each clip\'s first '
+             f'{args.settle} cycles [mm] |',
+             '|---|---|---|---|---|---|---|---|---|']
     for name, f in result.items():
         ratio = f.get('cost_ratio_median')
+        tail = '' if ratio is None else f" / {f['cost_ratio_p75']:.2f} / {f['cost_ratio_p90']:.2f}"
+        settled = f.get('goal_error_settled_p90_mm')
         lines.append(f"| {name} | {f['cycles']} | {f['cycle_p50_ms']:.1f} / {f['cycle_p95_ms']:.1f} "
                      f"| {f['linearising_share']:.1%} | {f['goal_error_median_mm']:.1f} / "
                      f"{f['goal_error_p90_mm']:.1f} | {f['preparations']} | "
                      f"{f['compute_per_frame_mean_ms']:.1f} / {f['compute_per_frame_p95_ms']:.1f} "
-                     f"| {'-' if ratio is None else f'{ratio:.2f}'} |")
+                     f"| {'-' if ratio is None else f'{ratio:.2f}'}{tail} "
+                     f"| {'-' if settled is None else f'{settled:.1f}'} |")
     text = '\n'.join(lines)
     print(text)
     if args.out is not None:
@@ -168,7 +186,7 @@ def main(argv=None) -> int:
         (args.out / 'README.md').write_text(
             '# Goal cycles side by side\n\n`benchmarks/goal_cycles_side_by_side.py --clips '
             f'{args.clips} --cycles {args.cycles} --budget {args.budget:g} --reference-every '
-            f'{args.reference_every} --stride {args.stride}' + ''.join(f' --setup {t}' for t in args.setup or []) +
+            f'{args.reference_every} --stride {args.stride} --settle {args.settle}' + ''.join(f' --setup {t}' for t in args.setup or []) +
             '`: each clip through each set-up in turn, one torch thread, '
             'nothing else of the project running.\n\n' + text + '\n')
     return 0

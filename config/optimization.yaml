@@ -111,9 +111,18 @@ solver:
   # docs/results/bench/carried_probes): cost_ratio 3.42 -> 2.68, goal error p90
   # 42 -> 19 mm, in the same cycle time; at 30 Hz (25 ms) they add 5-8 ms a cycle,
   # so they are used only where wall_time is at least carried_probes_min_budget
-  # (or unset). 0 = off.
+  # and below exact_min_budget (or unset). 0 = off.
   carried_probes: 3
   carried_probes_min_budget: 0.04   # s
+  # Gauss-Newton, goal-only problems, online: a solve with a wall_time of at least
+  # this linearises exactly every cycle and carries no rows (nor probes). An exact
+  # linearisation and its trial batch take about 40 ms on the reference 2-core CPU;
+  # where they fit, the exact step converges further in the same cycle time. Side by
+  # side on the bench's 12 reaching clips (docs/results/bench/exact_min_budget):
+  # at 10 Hz with 50 ms a solve (predictor_node's defaults) cost_ratio median 3.03
+  # -> 1.43 (the goal error's p90 34 against 13 mm: one exact step, no secant step
+  # after it), at 5 Hz with 100 ms 1.31 -> 1.15. null = always carry.
+  exact_min_budget: 0.045   # s
   # Gauss-Newton, goal-only problems, online: a person's first goal cycle (no warm
   # start, so no rows to carry) needs an exact linearisation and a trial, about
   # 1.4 linearisations (31 ms here). 'solve': make them in the cycle, whatever the

@@ -931,17 +931,17 @@ class OnlinePredictor:
         """Whether the next cycle of ``person`` would linearise for want of fresh
         goal rows (their carried rows are ``solver.carried_cycles`` old, or
         missing) and :meth:`prepare` can give it some."""
-        limit = self.config.solver.carried_cycles
+        solver = self.config.solver
         with self._lock:
             track = self._tracks.get(person)
-            if track is None or track.prepared is None or limit <= 0 \
-                    or self.config.solver.method != 'gauss_newton':
+            if track is None or track.prepared is None or not solver.carries_goal_rows() \
+                    or solver.method != 'gauss_newton':
                 return False
             stamp, problem = track.prepared
             if stamp != track.warm_stamp or not track.warm.available \
                     or problem.human.goal is None:
                 return False
-            return track.warm.goal_rows is None or track.warm.goal_rows_age >= limit
+            return track.warm.goal_rows is None or track.warm.goal_rows_age >= solver.carried_cycles
 
     def prepare(self, person: str = DEFAULT_PERSON) -> bool:
         """The preparation phase of a real-time iteration, for after a cycle's
@@ -975,7 +975,7 @@ class OnlinePredictor:
         measured (:data:`LINEARISATION_ESTIMATE_S` until one is), would overrun it)."""
         solver = self.config.solver
         if solver.cold_start == 'solve' or solver.method != 'gauss_newton' \
-                or solver.carried_cycles <= 0:
+                or not solver.carries_goal_rows():
             return False
         from .optim.gauss_newton import is_goal_only
         if not is_goal_only(problem, solver):

@@ -87,10 +87,25 @@ class SolverConfig:
                                             # that correct carried rows in the start point's
                                             # rollout (3 x profiles + 1 batch rows); 0 = off
     carried_probes_min_budget: float = 0.04  # s: probes only with no wall_time or one this long
+    exact_min_budget: Optional[float] = 0.045  # s: goal-only solves with a wall_time this long
+                                            # linearise exactly every cycle instead of carrying
+                                            # rows (carries_goal_rows); None = always carry
     cold_start: str = 'solve'               # goal-only problems, online: a first cycle (no warm
                                             # start, no rows) 'solve's as any other, or 'defer's its
                                             # linearisation to after publication; 'auto': defers
                                             # when it would overrun wall_time (OnlinePredictor)
+
+    def carries_goal_rows(self) -> bool:
+        """Whether an online goal-only solve starts from carried goal rows.
+
+        Carried rows save the backward pass where the budget cannot hold one;
+        where it holds an exact linearisation and its trial (``wall_time`` at
+        least ``exact_min_budget``), the exact step converges further in the
+        same cycle time (README, "Real time")."""
+        if self.carried_cycles <= 0:
+            return False
+        return self.exact_min_budget is None or self.wall_time is None \
+            or self.wall_time < self.exact_min_budget
 
 
 @dataclass(frozen=True)
@@ -242,7 +257,8 @@ def _check(cls, name, value, key):
             if value not in (None, 'strong_wolfe'):
                 raise ConfigError(f"{key} must be 'strong_wolfe' or null, got {value!r}")
             return value
-        if name in ('max_evaluations', 'wall_time', 'max_robot_step') and value is None:
+        if name in ('max_evaluations', 'wall_time', 'max_robot_step', 'exact_min_budget') \
+                and value is None:
             return None
         integer = name in ('max_iterations', 'max_evaluations', 'history_size', 'joint_rounds',
                            'secant_steps', 'carried_cycles', 'carried_probes')

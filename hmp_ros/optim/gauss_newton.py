@@ -529,8 +529,8 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                        goal_point: Optional[torch.Tensor] = None) -> SolveResult:
     """Minimise ``problem`` from ``init``; see the module docstring.
 
-    ``goal_rows``: the previous cycle's :attr:`SolveResult.goal_rows`. With
-    ``config.carried_cycles`` > 0 a goal-only solve then starts from them (one
+    ``goal_rows``: the previous cycle's :attr:`SolveResult.goal_rows`. Where
+    ``config.carries_goal_rows()`` a goal-only solve then starts from them (one
     plain rollout at ``init``) instead of a linearisation; if that first step
     does not lower the cost, the solve linearises as usual. ``goal_point``
     (with ``goal_rows`` and ``config.speculative_step``): where the goal key
@@ -551,7 +551,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     prior = _Prior(layout, problem)
     goal_only = _goal_only(problem, layout)
     carried = None
-    if goal_only and config.carried_cycles > 0 and goal_rows is not None \
+    if goal_only and config.carries_goal_rows() and goal_rows is not None \
             and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
             and bool(torch.isfinite(goal_rows).all()):
         carried = goal_rows.to(torch.float64)

@@ -43,7 +43,9 @@ def network(checkpoint):
 
 
 def config(**solver):
-    budget = {'max_iterations': 25, 'wall_time': 3.0}
+    # wall_time is a safety net here, not a budget: rows are carried as under a
+    # tight one (exact_min_budget None), unless a test says otherwise.
+    budget = {'max_iterations': 25, 'wall_time': 3.0, 'exact_min_budget': None}
     budget.update(solver)
     return OptimizationConfig.default().with_solver(**budget)
 
@@ -460,6 +462,30 @@ def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, 
     assert run(prepare=False) == [1, 0, 1, 0]
     # ... unless the preparation phase did it between the cycles.
     assert run(prepare=True) == [1, 0, 0, 0]
+
+
+def test_a_budget_that_holds_a_linearisation_linearises_every_cycle(network, motion):
+    """With wall_time at least solver.exact_min_budget every goal cycle takes the
+    exact step (a backward pass) and no rows are carried, so there is nothing to
+    prepare; below it the same cycles carry rows."""
+    def run(exact_min_budget):
+        cfg = config(max_iterations=1, secant_steps=0, exact_min_budget=exact_min_budget)
+        online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
+        fill(online, motion, 40)
+        plain = online.step()
+        online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.1, -0.05, 0.1]), 'rWrist')
+        counts = []
+        for k in range(3):
+            if k:
+                fill(online, motion, 1, start=39 + k)
+            cycle = online.step()
+            assert cycle.optimised
+            counts.append(cycle.solver['linearisations'])
+            assert not online.preparation_due()
+        return counts
+
+    assert run(exact_min_budget=1.0) == [1, 1, 1]      # 3 s a solve holds one
+    assert run(exact_min_budget=10.0) == [1, 0, 0]
 
 
 def _first_goal_cycles(network, motion, cycles, **solver):

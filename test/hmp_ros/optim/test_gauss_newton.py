@@ -183,8 +183,19 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     assert probed.cost_final < 0.5 * probed.cost_initial, (probed.cost_initial, probed.cost_final)
     # A budget below solver.carried_probes_min_budget: no probes, so a linearisation.
     _, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4, wall_time=10.0,
-                                                           carried_probes_min_budget=20.0))
+                                                           carried_probes_min_budget=20.0,
+                                                           exact_min_budget=None))
     assert counting.backward_passes == 1
+    # A budget that holds an exact linearisation (solver.exact_min_budget): the
+    # true rows are not used, the solve linearises; below it they are carried.
+    roomy = cfg.with_solver(wall_time=10.0, exact_min_budget=5.0, carried_probes=0)
+    exact, counting = second(first.goal_rows, roomy)
+    assert counting.backward_passes == 1 and exact.linearisations == 1
+    assert not roomy.solver.carries_goal_rows()
+    tight = roomy.with_solver(exact_min_budget=20.0)
+    carried_again, counting = second(first.goal_rows, tight)
+    assert counting.backward_passes == 0 and carried_again.linearisations == 0
+    assert tight.solver.carries_goal_rows()
 
 
 def test_the_first_pass_also_gives_the_network_prediction(shipped, make_history, key_points):

@@ -18,6 +18,11 @@ def test_partial_dicts_keep_the_other_defaults():
     assert cfg.weights.goal == 5.0 and cfg.weights.control == OptimizationConfig().weights.control
     assert cfg.solver.wall_time == 0.2 and cfg.solver.max_iterations == 100
     assert cfg.with_weights(human_robot=0).weights.human_robot == 0.0
+    # exact_min_budget: null means that goal rows are always carried.
+    always = OptimizationConfig.from_dict({'solver': {'exact_min_budget': None, 'wall_time': 9}})
+    assert always.solver.exact_min_budget is None and always.solver.carries_goal_rows()
+    assert not cfg.solver.carries_goal_rows()          # 0.2 s holds an exact linearisation
+    assert cfg.with_solver(wall_time=0.025).solver.carries_goal_rows()
 
 
 @pytest.mark.parametrize('data, message', [
@@ -36,6 +41,7 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'solver': {'secant_steps': 1.5}}, 'secant_steps must be an integer'),
     ({'solver': {'carried_cycles': -2}}, 'carried_cycles must not be negative'),
     ({'solver': {'speculative_step': 'yes'}}, 'speculative_step must be true or false'),
+    ({'solver': {'exact_min_budget': 0}}, 'exact_min_budget must be positive'),
     ({'solver': {'line_search': 'armijo'}}, "line_search must be 'strong_wolfe' or null"),
     ({'solver': {'wall_time': float('inf')}}, 'wall_time must be finite'),
     ({'weights': {'goal': True}}, 'goal must be a number'),
