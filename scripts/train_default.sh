@@ -9,7 +9,8 @@
 # Bandai-Namco-Research-Motiondataset-2 archives, every augmentation (mirror,
 # segment scaling, time warp 0.8-1.25 x, input noise, vertical rotation) and
 # --still-start (windows that observe the person standing before clips that
-# start at rest). The configuration was picked on leave-one-style-out folds
+# start at rest), and the base-position term of the loss weighted 30 x
+# (--position-weight 30, the model card's pw30). The configuration was picked on leave-one-style-out folds
 # (scripts/leave_one_style_out.py, docs/results/loso), never on the test split.
 # The input noise stays: without it the forecast and the first predicted frame
 # are better on every held-out style, but a person standing still before a
@@ -31,7 +32,7 @@ NOISE_SCALE=${NOISE_SCALE:-1}         # the noise's sigmas, times 2 mm / 0.005 r
 NOISE_UNIFORM=${NOISE_UNIFORM:-0}     # 1: each noisy window's scale uniform in [0, NOISE_SCALE]
 NOISE_LEVEL_INPUT=${NOISE_LEVEL_INPUT:-0}   # 1: the network reads its history's noise level
 NOISE_ANCHORED=${NOISE_ANCHORED:-0}         # 1: targets moved by the last observed frame's noise
-POSITION_WEIGHT=${POSITION_WEIGHT:-1}       # the loss's base-position term (1: the paper; the model card's pw30: 30)
+POSITION_WEIGHT=${POSITION_WEIGHT:-30}      # the loss's base-position term (30: the shipped pw30; 1: the paper)
 HIDDEN=${HIDDEN:-256}     # GRU units per layer
 LAYERS=${LAYERS:-3}
 SHIP_TO=${SHIP_TO-models/hmp_default.safetensors}    # where the best checkpoint is copied (SHIP_TO= : nowhere)

@@ -265,7 +265,9 @@ def test_goal_rows_are_prepared_between_cycles(context, checkpoint, motion, tmp_
     # every other cycle's goal rows are due for a refresh, which the node runs
     # after publishing, in the rest of the tick (/diagnostics counts it).
     settings = yaml.safe_load(config_path('optimization.yaml').read_text())
-    settings['solver'].update(carried_cycles=1, max_iterations=1, secant_steps=0)
+    # exact_min_budget null: rows are carried even with the node's 50 ms a solve.
+    settings['solver'].update(carried_cycles=1, max_iterations=1, secant_steps=0,
+                              exact_min_budget=None)
     yaml_path = tmp_path / 'carried_1.yaml'
     yaml_path.write_text(yaml.safe_dump(settings))
     with Running(context, checkpoint, horizon=15, rate_hz=10.0, optimise=True,

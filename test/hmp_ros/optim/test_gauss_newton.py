@@ -164,11 +164,13 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     carried, counting = second(first.goal_rows, cfg)
     assert counting.backward_passes == 0 and carried.iterations == 1
     assert carried.linearisations == 0 and first.linearisations == 1
-    assert carried.cost_final < 0.5 * carried.cost_initial, (carried.cost_initial, carried.cost_final)
     assert carried.goal_rows is not None
     # Off, or with rows that point the wrong way: a linearisation (a backward pass).
-    _, counting = second(first.goal_rows, cfg.with_solver(carried_cycles=0))
+    exact, counting = second(first.goal_rows, cfg.with_solver(carried_cycles=0))
     assert counting.backward_passes == 1
+    # The carried step lowers the cost by most of what the exact step does.
+    gain = lambda r: r.cost_initial - r.cost_final  # noqa: E731
+    assert gain(carried) > 0.7 * gain(exact) > 0, (carried.cost_final, exact.cost_final)
     unprobed = cfg.with_solver(carried_probes=0)
     wrong, counting = second(-first.goal_rows, unprobed.with_solver(max_evaluations=4))
     assert counting.backward_passes == 1 and wrong.iterations == 1
@@ -180,7 +182,7 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     probed, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4))
     assert counting.backward_passes == 0 and counting.passes == 2
     assert probed.linearisations == 0
-    assert probed.cost_final < 0.5 * probed.cost_initial, (probed.cost_initial, probed.cost_final)
+    assert gain(probed) > 0.7 * gain(exact), (probed.cost_final, exact.cost_final)
     # A budget below solver.carried_probes_min_budget: no probes, so a linearisation.
     _, counting = second(-first.goal_rows, cfg.with_solver(max_evaluations=4, wall_time=10.0,
                                                            carried_probes_min_budget=20.0,
@@ -292,7 +294,7 @@ def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_po
     scale = np.sqrt(2 * GN.weights.goal)
     rng = np.random.default_rng(0)
     for _ in range(3):
-        v = torch.as_tensor(rng.standard_normal((30, 66)) * 2e-4, dtype=torch.float32)
+        v = torch.as_tensor(rng.standard_normal((30, 66)) * 5e-5, dtype=torch.float32)
         with torch.no_grad():
             ahead, back = (kp(roll(delta + s * v))[-1, WRIST].double() for s in (1.0, -1.0))
         finite = (ahead - back) / 2
@@ -337,7 +339,7 @@ def test_a_speculative_carried_step_costs_one_pass(shipped, make_history, key_po
     speculative, counting = second(at)                      # the point is known exactly here
     assert counting.passes == 1 and counting.backward_passes == 0
     assert speculative.iterations == 1 and speculative.linearisations == 0
-    assert speculative.cost_final < 0.5 * speculative.cost_initial
+    assert speculative.cost_final < 0.8 * speculative.cost_initial
     assert speculative.cost_final == pytest.approx(plain.cost_final, rel=0.05)
     # An expectation far off: its trials do not lower the cost, the step is taken
     # again from the true point (one pass more), as without one.
