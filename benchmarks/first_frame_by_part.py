@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hmp_ros import dataset  # noqa: E402
+from hmp_ros.model.history_start import STARTS, start_named  # noqa: E402
 from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
 
@@ -51,6 +52,8 @@ def main(argv=None) -> int:
     parser.add_argument('--model', type=Path, default=models_path('hmp_default.safetensors'))
     parser.add_argument('--style', default=None,
                         help="score this style's training-split clips (a held-out fold's style)")
+    parser.add_argument('--start', choices=sorted(STARTS), default='history',
+                        help="how the prediction starts (hmp_ros.model.history_start; default history)")
     parser.add_argument('--out', type=Path, default=None)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -58,7 +61,7 @@ def main(argv=None) -> int:
         motions = dataset.scoring_motions([args.data], args.style, progress=False)
     except dataset.DataError as error:
         parser.error(str(error))
-    predictor = MotionPredictor.from_checkpoint(args.model)
+    predictor = MotionPredictor.from_checkpoint(args.model, start=start_named(args.start))
     observed, horizon = predictor.observed, max(FRAMES)
     windows = dataset.make_windows(motions, observed, horizon, stride=10, dtype=np.float64)
     history, truth = windows[:, :observed], windows[:, observed:]
@@ -68,13 +71,13 @@ def main(argv=None) -> int:
     constant = history[:, -1:] + steps * (history[:, -1:] - history[:, -2:-1])
     net_parts, cv_parts = by_part(network, truth), by_part(constant, truth)
     drift = (network[:, :, 2] - truth[:, :, 2]).mean(axis=0)
-    report = {'model': str(args.model), 'style': args.style or 'test split',
+    report = {'model': str(args.model), 'style': args.style or 'test split', 'start': args.start,
               'windows': int(len(windows)),
               'first_frame': {name: {'network': net_parts[name], 'constant_velocity': cv_parts[name],
                                      'ratio': net_parts[name] / cv_parts[name]}
                               for name in PARTS},
               'vertical_drift_m': {str(f): float(drift[f - 1]) for f in FRAMES}}
-    print(f"{report['style']}, {len(windows)} windows, {args.model}")
+    print(f"{report['style']}, {len(windows)} windows, {args.model}, start: {args.start}")
     for name, row in report['first_frame'].items():
         print(f"  first frame {name:18s} network {row['network']:.5f}  constant velocity "
               f"{row['constant_velocity']:.5f}  ratio {row['ratio']:.2f}")

@@ -11,7 +11,10 @@ Gaussian noise added (the training augmentation's sigmas, 2 mm on the base
 and 0.005 rad on every rotation, times each ``--scales`` entry, one seeded
 draw per scale), and is scored against the clean future. The first
 predicted frame and the constant-velocity baseline are the ones the noise
-hits hardest: a velocity from two noisy frames.
+hits hardest: a velocity from two noisy frames. ``network`` starts from the
+history (the default, :mod:`hmp_ros.model.history_start`), which reads the
+last observed acceleration; ``network_own_start`` is the same network started
+from its own first step, side by side.
 
 By default the test split (the model card's forecast windows); with
 ``--style S`` the training-split clips of style S, to score a leave-one-style-out
@@ -33,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 from hmp_ros import dataset  # noqa: E402
 from hmp_ros.evaluation.forecast import run_forecast  # noqa: E402
-from hmp_ros.evaluation.methods import forecasters  # noqa: E402
+from hmp_ros.evaluation.methods import forecasters, network_forecaster  # noqa: E402
 from hmp_ros.model.augmentation import input_noise  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
 
@@ -78,6 +81,8 @@ def main(argv=None) -> int:
     except dataset.DataError as error:
         parser.error(str(error))
     methods = forecasters(args.model)
+    # Side by side: the same network started from its own first step.
+    methods['network_own_start'] = network_forecaster(args.model, start='network')
     rows = {}
     for scale in scales:
         noisy = {name: with_noise(f, scale, args.seed) for name, f in methods.items()}
@@ -88,6 +93,8 @@ def main(argv=None) -> int:
             'body_m': {name: b.tolist() for name, b in body.items()},
             'network_over_constant_velocity': (body['network'] / body['constant_velocity']).tolist(),
             'network_over_zero_velocity': (body['network'] / body['zero_velocity']).tolist(),
+            'network_own_start_over_constant_velocity':
+                (body['network_own_start'] / body['constant_velocity']).tolist(),
         }
         print(f'noise x {scale:g}: {result["n_windows"]} windows, network / constant velocity '
               + ', '.join(f'{r:.2f}' for r in rows[scale]['network_over_constant_velocity']),
@@ -109,6 +116,9 @@ def main(argv=None) -> int:
             lines.append(f'| x {scale:g} | {name} | ' + ' | '.join(f'{v:.3f}' for v in values) + ' |')
         lines.append(f'| x {scale:g} | **network / const. vel.** | '
                      + ' | '.join(f'{v:.2f}' for v in row['network_over_constant_velocity']) + ' |')
+        lines.append(f'| x {scale:g} | network_own_start / const. vel. | '
+                     + ' | '.join(f'{v:.2f}' for v in row['network_own_start_over_constant_velocity'])
+                     + ' |')
     text = '\n'.join(lines) + '\n'
     print(text)
     if args.out:

@@ -68,6 +68,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from hmp_ros.bag_io import FRAME_ID, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC
 from hmp_ros.kinematics import HumanModel
 from hmp_ros.limits import MAX_BASE_POSITION
+from hmp_ros.model.history_start import STARTS, start_named
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.online import DEFAULT_HORIZON, MAX_HORIZON, OnlinePredictor, Prediction
 from hmp_ros.optim.config import SOLVER_METHODS, OptimizationConfig
@@ -201,6 +202,13 @@ class PredictorNode(Node):
             type=ParameterType.PARAMETER_STRING,
             description="Torch device of the network ('cpu', 'cuda', 'cuda:1', ...).",
             read_only=True))
+        self._declare('start', 'history', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description="How each prediction starts: 'history' (the last observed velocity "
+                        "and acceleration while the stream is clean, the network's own first "
+                        "step when it jitters; hmp_ros/model/history_start.py) or 'network' "
+                        "(always the network's own first step).",
+            read_only=True))
         self._declare('fixed_frame', FRAME_ID, ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='Frame of every input and output (on a robot usually map or odom).',
@@ -258,8 +266,12 @@ class PredictorNode(Node):
                                      "'model_path' (--ros-args -p model_path:=PATH)")
         if not Path(model_path).is_file():
             raise PredictorNodeError(f'model_path {model_path}: not found')
+        if param('start') not in STARTS:
+            raise PredictorNodeError(f"start {param('start')!r}: must be one of "
+                                     + ', '.join(STARTS))
         try:
-            predictor = MotionPredictor.from_checkpoint(model_path, device=param('device'))
+            predictor = MotionPredictor.from_checkpoint(model_path, device=param('device'),
+                                                        start=start_named(param('start')))
         except (ValueError, RuntimeError, OSError) as err:
             text = str(err)
             raise PredictorNodeError(text if model_path in text

@@ -74,6 +74,7 @@ def _predictor_parameters(context):
         'config': str,
         'solve_time_budget': float,
         'device': str,
+        'start': str,
         'fixed_frame': str,
         'plan_rate_hz': float,
         'plan_horizon': int,
@@ -140,6 +141,9 @@ def generate_launch_description():
                               description="seconds per solve; 0: the config's wall time"),
         DeclareLaunchArgument('device', default_value='',
                               description="torch device of the network (default 'cpu')"),
+        DeclareLaunchArgument('start', default_value='',
+                              description="how predictions start: 'history' (default) or "
+                                          "'network' (the network's own first step)"),
         DeclareLaunchArgument('fixed_frame', default_value='',
                               description="frame of odometry, goals and plans (default 'world')"),
         DeclareLaunchArgument('plan_rate_hz', default_value='10.0',

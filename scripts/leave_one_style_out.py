@@ -24,6 +24,13 @@ last checkpoint on up to N of the held-out style's raise-up windows
 (``<results>/<config>/<style>.reaching.json``): the goal-informed body error
 at 1 s against the network's, on people of a style the network never saw.
 Folds trained already get it on the next run.
+
+``--start`` picks how the fold's network starts its prediction
+(:mod:`hmp_ros.model.history_start`): from the history's last velocity and
+acceleration (``history``, the default since 2026-12-17, results in
+``<results>/<config>_history/``) or from the network's own first step
+(``network``, results in ``<results>/<config>/``, as all results before).
+Re-scoring a trained fold with the other start does not train again.
 """
 
 from __future__ import annotations
@@ -128,7 +135,8 @@ def train_fold(args, name: str, augment: str, style: str, out: Path) -> None:
 
 def score_fold(args, style: str, checkpoint: Path) -> dict:
     motions = dataset.scoring_motions([args.data], style)
-    result = run_forecast(motions, forecasters(checkpoint), horizons_ms=HORIZONS_MS)
+    result = run_forecast(motions, forecasters(checkpoint, args.start), horizons_ms=HORIZONS_MS)
+    result['start'] = args.start
     result['style'] = style
     result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
                                else checkpoint)
@@ -142,16 +150,31 @@ def reach_fold(args, style: str, checkpoint: Path, plots: Path) -> dict:
     motions = [m for m in dataset.scoring_motions([args.data], style, progress=False)
                if dataset.content_of(m.name).startswith('raise-up')]
     staged = argparse.Namespace(out=plots, max_windows=args.reaching,
-                                config=None)
+                                config=None, start=args.start)
     result = experiments.run('reaching', motions, checkpoint, staged)
     from hmp_ros.optim.config import OptimizationConfig
     shipped = OptimizationConfig.default()       # what experiments.run solves with
     result['optimization'] = {'delta_mode': shipped.delta_mode,
                               'base_position_control': shipped.base_position_control}
     result['style'] = style
+    result['start'] = args.start
     result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
                                else checkpoint)
     return result
+
+
+def results_name(name: str, start: str) -> str:
+    """The results directory of a configuration scored with ``start``."""
+    return name if start == 'network' else f'{name}_{start}'
+
+
+def trained_already(args, name: str, style: str) -> bool:
+    """Whether the fold was trained for ``args.steps`` (scored with either start)."""
+    for start in ('network', 'history'):
+        target = args.results / results_name(name, start) / f'{style}.json'
+        if target.exists() and json.loads(target.read_text())['fold']['steps'] == args.steps:
+            return True
+    return False
 
 
 def _write_json(target: Path, result: dict) -> None:
@@ -189,8 +212,10 @@ def summary(results_dir: Path) -> str:
             continue
         meta = folds[0].get('fold', {})
         layers, hidden = meta.get('network', DEFAULT_NETWORK)
+        start = folds[0].get('start', 'network')
         lines += [f'## `{config_dir.name}` (augmentation: {meta.get("augment")}, '
-                  f'{meta.get("steps")} steps, network {layers} x {hidden})', '',
+                  f'{meta.get("steps")} steps, network {layers} x {hidden}, '
+                  f'start: {start})', '',
                   '| held-out style | windows | net / zero vel. at 1 s | net / const. vel. at 1 s '
                   '| below const. vel. at every horizon | first frame: net / const. vel. '
                   '| reaching: goal / net at 1 s | reaching: net / zero vel. at 1 s |',
@@ -224,6 +249,8 @@ def main() -> int:
     parser.add_argument('--reaching', type=int, default=0, metavar='N',
                         help="also score reaching on up to N of the held-out style's raise-up "
                              'windows (0: no reaching)')
+    parser.add_argument('--start', choices=('history', 'network'), default='history',
+                        help="how the fold's network starts its prediction (default: history)")
     parser.add_argument('--runs', type=Path, default=ROOT / 'runs/loso')
     parser.add_argument('--results', type=Path, default=ROOT / 'docs/results/loso')
     args = parser.parse_args()
@@ -241,18 +268,19 @@ def main() -> int:
                                    for m in dataset.load_motions([args.data], split='train')})
     for style in styles:          # style-major: each style's configurations side by side
         for name, augment in configs:
-            target = args.results / name / f'{style}.json'
+            target = args.results / results_name(name, args.start) / f'{style}.json'
             out = args.runs / name / f'{style}.safetensors'
             if target.exists() and json.loads(target.read_text())['fold']['steps'] == args.steps:
                 print(f'[{name}/{style}] done already: {target}', flush=True)
             else:
                 out.parent.mkdir(parents=True, exist_ok=True)
                 started = time.monotonic()
-                train_fold(args, name, augment, style, out)
+                if not (trained_already(args, name, style) and last_checkpoint_path(out).exists()):
+                    train_fold(args, name, augment, style, out)
                 result = score_fold(args, style, last_checkpoint_path(out))
                 result['fold'] = {'config': name, 'augment': augment, 'steps': args.steps,
                                   'network': list(parse_augment(augment)[2]),
-                                  'threads': args.threads,
+                                  'threads': args.threads, 'start': args.start,
                                   'wall_s': round(time.monotonic() - started, 1)}
                 _write_json(target, result)
                 net = result['methods']['network']['body'][-1]

@@ -32,6 +32,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help='where converted data and archives are cached')
     parser.add_argument('--config', type=Path, default=None,
                         help='optimisation parameters YAML (default: config/optimization.yaml)')
+    parser.add_argument('--start', choices=('history', 'network'), default='history',
+                        help="how the network's prediction starts: from the history's last "
+                             "velocity and acceleration (default) or from the network's own "
+                             'first step (hmp_ros.model.history_start)')
 
 
 def _checkpoint(args) -> Path | None:
@@ -109,7 +113,7 @@ def _score(args, motions, checkpoint, config, out_dir: Path, notes: dict) -> Non
     if args.experiment == 'forecast':
         from ..evaluation.forecast import run_forecast
         from ..evaluation.methods import forecasters
-        report = run_forecast(motions, forecasters(checkpoint), stride=args.stride)
+        report = run_forecast(motions, forecasters(checkpoint, args.start), stride=args.stride)
     else:
         from ..evaluation import experiments
         # The experiment reads args.config and writes its plots into args.out.
@@ -117,6 +121,7 @@ def _score(args, motions, checkpoint, config, out_dir: Path, notes: dict) -> Non
         report = experiments.run(args.experiment, motions, checkpoint, staged)
     report['split'] = args.split
     report['model'] = str(checkpoint) if checkpoint else None
+    report['start'] = args.start
     report.update(notes)
     print(f'\n{report["experiment"]}: error [m] by horizon, {report["n_windows"]} windows '
           f'from {len(report["files"])} files')

@@ -323,13 +323,15 @@ EXPERIMENTS = {'reaching': reaching, 'obstacle': obstacle, 'crossing': crossing}
 
 def run(name: str, motions: Sequence[Motion], checkpoint: Optional[Path], args) -> Dict:
     """Entry point of ``hmp evaluate`` for the optimising experiments."""
+    from ..model.history_start import start_named
     from ..model.predictor import MotionPredictor
     from ..optim.config import OptimizationConfig
     from .plots import plot_top_views
 
     if checkpoint is None:
         raise ValueError(f'the {name} experiment needs a network: pass --model CKPT')
-    predictor = MotionPredictor.from_checkpoint(checkpoint, dtype=torch.float64)
+    predictor = MotionPredictor.from_checkpoint(
+        checkpoint, dtype=torch.float64, start=start_named(getattr(args, 'start', None) or 'history'))
     config = (OptimizationConfig.from_yaml(args.config) if getattr(args, 'config', None)
               else _default_config())
     predictor.use_delta_mode(config.delta_mode)

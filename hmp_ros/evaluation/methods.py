@@ -24,10 +24,14 @@ def default_model_path() -> Optional[Path]:
         return None
 
 
-def network_forecaster(checkpoint: Path, batch: int = 256, device: str = 'cpu') -> Forecaster:
+def network_forecaster(checkpoint: Path, batch: int = 256, device: str = 'cpu',
+                       start: str = 'history') -> Forecaster:
+    """``start``: how the decoder starts (:data:`hmp_ros.model.history_start.STARTS`)."""
+    from ..model.history_start import start_named
     from ..model.predictor import MotionPredictor
 
-    predictor = MotionPredictor.from_checkpoint(checkpoint, device=device)
+    predictor = MotionPredictor.from_checkpoint(checkpoint, device=device,
+                                                start=start_named(start))
 
     def forecast(observed: np.ndarray, horizon: int) -> np.ndarray:
         out = []
@@ -40,11 +44,11 @@ def network_forecaster(checkpoint: Path, batch: int = 256, device: str = 'cpu') 
     return forecast
 
 
-def forecasters(checkpoint: Optional[Path]) -> Dict[str, Forecaster]:
+def forecasters(checkpoint: Optional[Path], start: str = 'history') -> Dict[str, Forecaster]:
     methods: Dict[str, Forecaster] = {
         'zero_velocity': baselines.zero_velocity,
         'constant_velocity': baselines.constant_velocity,
     }
     if checkpoint is not None:
-        methods['network'] = network_forecaster(checkpoint)
+        methods['network'] = network_forecaster(checkpoint, start=start)
     return methods

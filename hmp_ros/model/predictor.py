@@ -39,6 +39,7 @@ from ..skeleton import STATE_DIM
 from .checkpoint import Checkpoint, ModelSpec, load_checkpoint
 from .continuity import apply_branch, branch_offsets, canonical_windows
 from .fused_decoder import FusedDecoder
+from .history_start import HistoryStart, combined
 from .network import MotionNetwork, NetworkConfig
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
@@ -46,8 +47,11 @@ ArrayLike = Union[np.ndarray, torch.Tensor]
 
 class MotionPredictor:
     def __init__(self, network: MotionNetwork, spec: ModelSpec, device='cpu',
-                 dtype: torch.dtype = torch.float32, source: Optional[Path] = None):
+                 dtype: torch.dtype = torch.float32, source: Optional[Path] = None,
+                 start: Optional[HistoryStart] = None):
         self.spec = spec
+        # How the decoder starts from the history (:mod:`.history_start`).
+        self.start = HistoryStart() if start is None else start
         self.device = torch.device(device)
         self.dtype = dtype
         self.source = source
@@ -57,10 +61,10 @@ class MotionPredictor:
         self.decoder = FusedDecoder(self.network)
 
     @classmethod
-    def from_checkpoint(cls, path, device='cpu', dtype: torch.dtype = torch.float32
-                        ) -> 'MotionPredictor':
+    def from_checkpoint(cls, path, device='cpu', dtype: torch.dtype = torch.float32,
+                        start: Optional[HistoryStart] = None) -> 'MotionPredictor':
         checkpoint: Checkpoint = load_checkpoint(path)
-        return cls(checkpoint.network(), checkpoint.spec, device, dtype, checkpoint.path)
+        return cls(checkpoint.network(), checkpoint.spec, device, dtype, checkpoint.path, start)
 
     @classmethod
     def randomly_initialised(cls, like: 'MotionPredictor', hidden: int, layers: int,
@@ -77,7 +81,7 @@ class MotionPredictor:
             network = spec.build()
         finally:
             torch.random.set_rng_state(state)
-        return cls(network, spec, device=like.device, dtype=like.dtype)
+        return cls(network, spec, device=like.device, dtype=like.dtype, start=like.start)
 
     # -- properties -------------------------------------------------------
     def use_delta_mode(self, mode: str) -> None:
@@ -145,14 +149,23 @@ class MotionPredictor:
             delta = delta.to(device=self.device, dtype=self.dtype)
         grad = delta is not None and delta.requires_grad
         with torch.no_grad():
-            velocities, hidden = self.network.encode(tensor)
+            first, hidden, error = self._encode(tensor)
+        # Outside no_grad: a δ that requires grad keeps its graph.
+        delta = combined(self.start.fed_back(error, horizon, self.decoder.delta_persists), delta)
         if grad:
-            out = self.decoder.decode(tensor[:, -1], velocities[:, -1], hidden, horizon, delta)
+            out = self.decoder.decode(tensor[:, -1], first, hidden, horizon, delta)
         else:
             with torch.inference_mode():
-                out = self.decoder.decode(tensor[:, -1], velocities[:, -1], hidden, horizon, delta)
+                out = self.decoder.decode(tensor[:, -1], first, hidden, horizon, delta)
         out = apply_branch(out, k)
         return out[0] if single else out
+
+    def _encode(self, tensor: torch.Tensor):
+        """Canonical (B, H, 66) histories -> the decoder's first velocity, the GRU
+        state and the one-step error to feed back (None: none)."""
+        velocities, hidden = self.network.encode(tensor)
+        first, error = self.start.begin(tensor, velocities)
+        return first, hidden, error
 
     def prepare(self, history: ArrayLike) -> 'PreparedRollout':
         """Encode one person's (H, 66) exp-map history once for many rollouts."""
@@ -192,13 +205,21 @@ class PreparedRollout:
             others, k_others, _ = predictor._prepare(companions)
             tensor, k = torch.cat((tensor, others)), torch.cat((k, k_others))
         with torch.inference_mode():
-            velocities, hidden = predictor.network.encode(tensor)
+            first, hidden, error = predictor._encode(tensor)
         # clone(): plain tensors (not inference-mode ones) so autograd may use them.
-        self._all = (tensor[:, -1].clone(), velocities[:, -1].clone(), hidden.clone(), k)
+        self._all = (tensor[:, -1].clone(), first.clone(), hidden.clone(), k)
+        self._error = None if error is None else error.clone()
         self.last_state = self._all[0][:1]
         self.first_velocity = self._all[1][:1]
         self.hidden = self._all[2][:, :1].contiguous()
         self.branch = k[:1]
+
+    def _fed_back(self, rows: slice | torch.Tensor, horizon: int) -> Optional[torch.Tensor]:
+        """The fed-back one-step error of the given encoded rows as δ (None: none)."""
+        if self._error is None:
+            return None
+        return self.predictor.start.fed_back(self._error[rows], horizon,
+                                             self.predictor.decoder.delta_persists)
 
     def __call__(self, delta: torch.Tensor) -> torch.Tensor:
         delta = torch.as_tensor(delta)
@@ -208,6 +229,7 @@ class PreparedRollout:
             raise ValueError(f'delta must be (T, {STATE_DIM}) or (B, T, {STATE_DIM}), '
                              f'got {tuple(delta.shape)}')
         batch = batch.to(device=self.predictor.device, dtype=self.dtype)
+        batch = combined(self._fed_back(slice(0, 1), int(batch.shape[1])), batch)
         out = self.predictor.decoder.decode(self.last_state, self.first_velocity, self.hidden,
                                             int(batch.shape[1]), batch)
         out = apply_branch(out, self.branch.expand(out.shape[0], -1))
@@ -217,7 +239,7 @@ class PreparedRollout:
         """(horizon, 66): the network's own prediction (δ = 0)."""
         with torch.inference_mode():
             out = self.predictor.decoder.decode(self.last_state, self.first_velocity, self.hidden,
-                                                int(horizon))
+                                                int(horizon), self._fed_back(slice(0, 1), int(horizon)))
         return apply_branch(out, self.branch)[0].clone()
 
     @property
@@ -246,8 +268,9 @@ class PreparedRollout:
         last_state, first_velocity, hidden, branch = self._all
         rows = torch.cat((torch.zeros(delta.shape[0], dtype=torch.long),
                           1 + torch.arange(others.shape[0]) % count))
+        both = combined(self._fed_back(rows, int(delta.shape[1])), torch.cat((delta, others)))
         out = self.predictor.decoder.decode(last_state[rows], first_velocity[rows],
                                             hidden[:, rows].contiguous(), int(delta.shape[1]),
-                                            torch.cat((delta, others)))
+                                            both)
         out = apply_branch(out, branch[rows])
         return out[:delta.shape[0]], out[delta.shape[0]:]

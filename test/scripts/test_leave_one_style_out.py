@@ -69,3 +69,21 @@ def test_arguments_are_accepted_by_hmp_train(loso):
                                  + loso.training_arguments('all+skip+pw30+anchor'))
     assert anchored.noise_anchored and anchored.position_weight == 30
     assert not parsed.noise_anchored
+
+
+def test_a_fold_trained_and_scored_with_one_start_is_not_trained_again(loso, tmp_path):
+    """Re-scoring with the other start reuses the fold: its results under either
+    start's directory say it was trained for the asked number of steps."""
+    import argparse
+    import json
+
+    assert loso.results_name('pw30_8000', 'network') == 'pw30_8000'
+    assert loso.results_name('pw30_8000', 'history') == 'pw30_8000_history'
+    args = argparse.Namespace(results=tmp_path, steps=8000)
+    assert not loso.trained_already(args, 'pw30_8000', 'elderly')
+    (tmp_path / 'pw30_8000').mkdir()
+    (tmp_path / 'pw30_8000' / 'elderly.json').write_text(json.dumps({'fold': {'steps': 8000}}))
+    assert loso.trained_already(args, 'pw30_8000', 'elderly')
+    assert not loso.trained_already(args, 'pw30_8000', 'normal')
+    assert not loso.trained_already(argparse.Namespace(results=tmp_path, steps=400),
+                                    'pw30_8000', 'elderly')

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from hmp_ros.model.history_start import NETWORK_START
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.optim import HumanTask, MotionProblem, OptimizationConfig
 from hmp_ros.optim.experiments import optimize_goal_obstacle, plan_crossing
@@ -57,8 +58,12 @@ def test_reaches_the_reference_optimum_in_far_fewer_rollouts(standing_gru, key_p
 
 @pytest.fixture(scope='module')
 def shipped():
+    # The network's own start: these tests hold the solver's steps to thresholds
+    # on this problem (a gliding statue, which the history start would feed the
+    # network's large one-step miss back into); hmp bench measures the default.
     return MotionPredictor.from_checkpoint(config_path('optimization.yaml').parents[1]
-                                           / 'models' / 'hmp_default.safetensors')
+                                           / 'models' / 'hmp_default.safetensors',
+                                           start=NETWORK_START)
 
 
 def walking_goal(shipped, make_history, key_points, offset):
