@@ -3,11 +3,11 @@ r"""Where the decoder starts: the observed motion's last velocity and accelerati
 The network's own first step is the weak point on people it never saw: its
 first velocity ``v̂_H = v + c_0`` (``v`` the last observed velocity, ``c_0``
 the network's correction through the velocity skip) carries a bias per
-person, mostly a sinking or rising pelvis, that puts the first predicted
-frame at 2-3 x constant velocity's error on held-out styles
-(``docs/results/loso``). The encoder already shows that bias on the
-history: its one-step prediction of the last observed frame, ``v̂_{H-1}``,
-misses the observed velocity by ``e = v - v̂_{H-1}``.
+person that put the first predicted frame at 1.4-3.1 x constant velocity's
+error on five of the six held-out styles (``docs/results/loso/pw30_8000``),
+in the joints as much as in the pelvis. The encoder shows the same bias on
+the history: its one-step prediction of the last observed frame,
+``v̂_{H-1}``, misses the observed velocity by ``e = v - v̂_{H-1}``.
 
 So the decoder starts from the history instead::
 
@@ -19,14 +19,25 @@ So the decoder starts from the history instead::
 earlier, so ``c_0 - c_{-1}`` is how its correction *changed*, without the
 bias they share. ``d_k`` enters the decoder as an additive δ (the paper's
 acceleration term, which the velocity skip carries on): the network's own
-one-step error, fed back and fading with ρ, where a persistent bias would
+one-step miss, fed back and fading with ρ, where a persistent bias would
 otherwise accumulate. δ of a solver is added on top, so Jacobians with
 respect to δ are those of the plain decoder at the shifted point. With the
 optimiser's ``delta_mode: velocity`` the same accelerations are fed as their
 running sums, the velocity changes they amount to.
 
-α, β and ρ were picked on the leave-one-style-out folds' mean (never the
-test split); the figures are in the model card. :data:`NETWORK_START` is
+A tracker's jitter makes ``v`` and ``a`` mostly noise, which the network's
+own start (trained on noisy histories) smooths away. :meth:`HistoryStart.trust`
+therefore blends back to the network's start as the history's jitter (the
+median over rotations of the RMS third difference) rises from
+``clean_jitter`` to ``noisy_jitter``: clean capture has a median of 0.004
+rad a frame, the training noise (0.005 rad) gives 0.023.
+
+The defaults (α 0.5, β 0, ρ 0.45, all values) were picked on the six
+leave-one-style-out folds, never on the test split: among the
+configurations whose every held-out style is below constant velocity at
+every horizon, the lowest mean at 1 s with the widest margin
+(``docs/results/loso/pw30_8000_history``, the model card). Only the base
+(``parts: base``) left the first frame at 2.9 x. :data:`NETWORK_START` is
 the plain network (``u_0 = v̂_H``, no ``d``).
 """
 
