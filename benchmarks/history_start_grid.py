@@ -12,8 +12,7 @@ setting: the mean over the folds of network / zero velocity at 1 s, whether
 every fold is below constant velocity at every horizon, and the largest
 ratio to constant velocity (first frame, and any horizon). The rule the
 shipped default was picked by: the lowest mean among the settings below
-constant velocity everywhere, preferring the wider margin where the means
-are within 0.001. The test split is never read.
+constant velocity everywhere. The test split is never read.
 """
 
 from __future__ import annotations

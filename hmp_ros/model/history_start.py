@@ -35,8 +35,8 @@ rad a frame, the training noise (0.005 rad) gives 0.023.
 The defaults (α 0.5, β 0, ρ 0.45, all values) were picked on the six
 leave-one-style-out folds, never on the test split: among the
 configurations whose every held-out style is below constant velocity at
-every horizon, the lowest mean at 1 s with the widest margin
-(``docs/results/loso/pw30_8000_history``, the model card). Only the base
+every horizon, the lowest mean at 1 s (``benchmarks/history_start_grid.py``,
+``docs/results/history_start``, the model card). Only the base
 (``parts: base``) left the first frame at 2.9 x. :data:`NETWORK_START` is
 the plain network (``u_0 = v̂_H``, no ``d``).
 """
