@@ -39,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 
 from hmp_ros.bench import cycles  # noqa: E402
 from hmp_ros.bench import data as bench_data  # noqa: E402
+from hmp_ros.model.history_start import start_named  # noqa: E402
 from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
@@ -135,17 +136,25 @@ def main(argv=None) -> int:
     configs = {'no_preparation': (base, False), 'prepared': (base, True),
                'speculative': (base.with_solver(speculative_step=True), True),
                'every_cycle': (base.with_solver(carried_cycles=0), False)}
+    predictors = {}
     if args.setup:
         configs = {}
         for name, overrides in map(parse_setup, args.setup):
             prepare = bool(overrides.pop('prepare', 1))
+            # start=history|network: how that set-up's predictions start
+            # (hmp_ros.model.history_start); the same weights.
+            if 'start' in overrides:
+                predictors[name] = MotionPredictor.from_checkpoint(
+                    args.model or models_path('hmp_default.safetensors'),
+                    start=start_named(str(overrides.pop('start'))))
             configs[name] = (base.with_solver(**overrides), prepare)
     cycles.goal_cycles(predictor, clips[:1], base, 5, 30)            # untimed warm-up
     runs = {name: [] for name in configs}
     for n, clip in enumerate(clips):
         for name in configs:
             config, prepare = configs[name]
-            runs[name].append(cycles.goal_cycles(predictor, [clip], config, args.cycles, 30,
+            runs[name].append(cycles.goal_cycles(predictors.get(name, predictor), [clip], config,
+                                                 args.cycles, 30,
                                                  args.reference_every, prepare=prepare,
                                                  stride=args.stride))
         print(f'[side by side] clip {n + 1}/{len(clips)}', file=sys.stderr, flush=True)
@@ -154,7 +163,9 @@ def main(argv=None) -> int:
         # After every timed cycle, so that the references do not disturb them.
         reference, known = cycles.reference_config(OptimizationConfig.default()), {}
         for name, r in runs.items():
-            ratios = cost_ratios(predictor, r, reference, known)
+            # Each set-up's own problems: another start is another problem.
+            ratios = cost_ratios(predictors.get(name, predictor), r, reference,
+                                 known if name not in predictors else {})
             result[name]['cost_ratio_median'] = float(np.median(ratios)) if ratios else None
             result[name]['cost_ratio_p75'] = float(np.percentile(ratios, 75)) if ratios else None
             result[name]['cost_ratio_p90'] = float(np.percentile(ratios, 90)) if ratios else None

@@ -32,6 +32,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help='where converted data and archives are cached')
     parser.add_argument('--config', type=Path, default=None,
                         help='optimisation parameters YAML (default: config/optimization.yaml)')
+    parser.add_argument('--threads', type=int, default=1,
+                        help='torch intra-op threads (default 1, as predictor_node and hmp '
+                             'bench: the closed loop plans within wall-time budgets, and two '
+                             'threads beside another process make cycles seconds long)')
     parser.add_argument('--start', choices=('history', 'network'), default='history',
                         help="how the network's prediction starts: from the history's last "
                              "velocity and acceleration (default) or from the network's own "
@@ -137,6 +141,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.stride < 1:
         raise CommandError('--stride must be at least 1')
+    if args.threads < 1:
+        raise CommandError('--threads must be at least 1')
     if args.max_windows is not None and args.max_windows < 1:
         raise CommandError('--max-windows must be at least 1')
     if args.out.exists() and not args.out.is_dir():
@@ -147,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(f'{path}: no such file or directory')
     checkpoint = _checkpoint(args)
     config = _config(args)
+    import torch
+    torch.set_num_threads(args.threads)
     try:
         motions = load_motions(args.data, cache_dir=args.cache_dir, split=args.split)
     except DataError as exc:

@@ -70,3 +70,26 @@ def test_errors_are_one_line(tmp_path, capsys):
     assert main(['evaluate', '--data', str(short), '--split', 'all', '--no-model',
                  '--out', str(tmp_path / 'o')]) == 1
     assert 'long enough' in capsys.readouterr().err
+
+
+def test_the_start_is_chosen_and_recorded(tmp_path, sample_bag):
+    """--start network scores the network's own first step; the baselines do not move."""
+    from hmp_ros.resources import models_path
+
+    reports = {}
+    for start in ('history', 'network'):
+        out = tmp_path / start
+        assert main(['evaluate', '--data', str(sample_bag), '--split', 'all', '--out', str(out),
+                     '--model', str(models_path('hmp_default.safetensors')), '--start', start,
+                     '--cache-dir', str(tmp_path / 'c')]) == 0
+        reports[start] = json.loads((out / 'report.json').read_text())
+        assert reports[start]['start'] == start
+    history, network = (reports[s]['methods'] for s in ('history', 'network'))
+    assert history['constant_velocity'] == network['constant_velocity']
+    assert not np.allclose(history['network']['body'], network['network']['body'])
+
+
+def test_threads_must_be_positive(tmp_path, sample_bag, capsys):
+    assert main(['evaluate', '--data', str(sample_bag), '--split', 'all', '--no-model',
+                 '--threads', '0', '--out', str(tmp_path / 'o')]) == 1
+    assert '--threads' in capsys.readouterr().err
