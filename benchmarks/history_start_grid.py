@@ -32,8 +32,8 @@ sys.path.insert(0, str(ROOT))
 from hmp_ros import dataset  # noqa: E402
 from hmp_ros.evaluation import baselines  # noqa: E402
 from hmp_ros.evaluation.forecast import run_forecast  # noqa: E402
+from hmp_ros.evaluation.methods import network_forecaster  # noqa: E402
 from hmp_ros.model.history_start import NETWORK_START, HistoryStart  # noqa: E402
-from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 
 HORIZONS_MS = (33.3, 66.7, 100, 125, 250, 375, 500, 625, 750, 875, 1000)
 
@@ -44,15 +44,6 @@ def label(start: HistoryStart) -> str:
     gate = 'gated' if start.clean_jitter is not None else 'ungated'
     return (f'a{start.acceleration_gain:g} b{start.network_gain:g} r{start.residual_decay:g} '
             f'{start.parts} {gate}')
-
-
-def forecaster(checkpoint: Path, start: HistoryStart):
-    predictor = MotionPredictor.from_checkpoint(checkpoint, start=start)
-
-    def forecast(observed: np.ndarray, horizon: int) -> np.ndarray:
-        return np.concatenate([predictor.predict(observed[i:i + 512], horizon).double().numpy()
-                               for i in range(0, len(observed), 512)])
-    return forecast
 
 
 def floats(text: str):
@@ -87,7 +78,7 @@ def main(argv=None) -> int:
         motions = dataset.scoring_motions([args.data], style, progress=False)
         methods = {'zero_velocity': baselines.zero_velocity,
                    'constant_velocity': baselines.constant_velocity}
-        methods.update({label(s): forecaster(path, s) for s in starts})
+        methods.update({label(s): network_forecaster(path, start=s) for s in starts})
         result = run_forecast(motions, methods, horizons_ms=HORIZONS_MS)
         body = {k: np.asarray(v['body']) for k, v in result['methods'].items()}
         for s in starts:

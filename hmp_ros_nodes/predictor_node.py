@@ -68,7 +68,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from hmp_ros.bag_io import FRAME_ID, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC
 from hmp_ros.kinematics import HumanModel
 from hmp_ros.limits import MAX_BASE_POSITION
-from hmp_ros.model.history_start import STARTS, start_named
+from hmp_ros.model.history_start import start_named
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.online import DEFAULT_HORIZON, MAX_HORIZON, OnlinePredictor, Prediction
 from hmp_ros.optim.config import SOLVER_METHODS, OptimizationConfig
@@ -266,12 +266,14 @@ class PredictorNode(Node):
                                      "'model_path' (--ros-args -p model_path:=PATH)")
         if not Path(model_path).is_file():
             raise PredictorNodeError(f'model_path {model_path}: not found')
-        if param('start') not in STARTS:
-            raise PredictorNodeError(f"start {param('start')!r}: must be one of "
-                                     + ', '.join(STARTS))
+        try:
+            # Before the model: its errors name the checkpoint, this one the parameter.
+            start = start_named(param('start'))
+        except ValueError as err:
+            raise PredictorNodeError(str(err)) from err
         try:
             predictor = MotionPredictor.from_checkpoint(model_path, device=param('device'),
-                                                        start=start_named(param('start')))
+                                                        start=start)
         except (ValueError, RuntimeError, OSError) as err:
             text = str(err)
             raise PredictorNodeError(text if model_path in text

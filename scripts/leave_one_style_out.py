@@ -50,6 +50,7 @@ sys.path.insert(0, str(ROOT))
 from hmp_ros import dataset  # noqa: E402
 from hmp_ros.evaluation.forecast import run_forecast  # noqa: E402
 from hmp_ros.evaluation.methods import forecasters  # noqa: E402
+from hmp_ros.model.history_start import STARTS  # noqa: E402
 from hmp_ros.model.network import parse_size  # noqa: E402
 from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
 
@@ -170,7 +171,7 @@ def results_name(name: str, start: str) -> str:
 
 def trained_already(args, name: str, style: str) -> bool:
     """Whether the fold was trained for ``args.steps`` (scored with either start)."""
-    for start in ('network', 'history'):
+    for start in STARTS:
         target = args.results / results_name(name, start) / f'{style}.json'
         if target.exists() and json.loads(target.read_text())['fold']['steps'] == args.steps:
             return True
@@ -249,7 +250,7 @@ def main() -> int:
     parser.add_argument('--reaching', type=int, default=0, metavar='N',
                         help="also score reaching on up to N of the held-out style's raise-up "
                              'windows (0: no reaching)')
-    parser.add_argument('--start', choices=('history', 'network'), default='history',
+    parser.add_argument('--start', choices=sorted(STARTS), default='history',
                         help="how the fold's network starts its prediction (default: history)")
     parser.add_argument('--runs', type=Path, default=ROOT / 'runs/loso')
     parser.add_argument('--results', type=Path, default=ROOT / 'docs/results/loso')

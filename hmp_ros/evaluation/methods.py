@@ -25,13 +25,14 @@ def default_model_path() -> Optional[Path]:
 
 
 def network_forecaster(checkpoint: Path, batch: int = 256, device: str = 'cpu',
-                       start: str = 'history') -> Forecaster:
-    """``start``: how the decoder starts (:data:`hmp_ros.model.history_start.STARTS`)."""
+                       start='history') -> Forecaster:
+    """``start``: how the decoder starts, a name of
+    :data:`hmp_ros.model.history_start.STARTS` or a ``HistoryStart``."""
     from ..model.history_start import start_named
     from ..model.predictor import MotionPredictor
 
-    predictor = MotionPredictor.from_checkpoint(checkpoint, device=device,
-                                                start=start_named(start))
+    predictor = MotionPredictor.from_checkpoint(
+        checkpoint, device=device, start=start_named(start) if isinstance(start, str) else start)
 
     def forecast(observed: np.ndarray, horizon: int) -> np.ndarray:
         out = []

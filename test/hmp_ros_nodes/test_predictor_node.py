@@ -305,6 +305,10 @@ def test_startup_errors(context, checkpoint, tmp_path):
     with pytest.raises(PredictorNodeError, match=r"'rate_hz' must be a double.*write 10\.0"):
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)), Parameter('rate_hz', value=10)])
+    with pytest.raises(PredictorNodeError, match="start must be one of history, network") as err:
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(checkpoint)), Parameter('start', value='cv')])
+    assert str(checkpoint) not in str(err.value)    # the parameter's error, not the model's
 
 
 def test_main_exits_nonzero_without_a_model(tmp_path):
