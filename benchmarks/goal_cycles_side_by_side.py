@@ -44,6 +44,10 @@ from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
 
+# OptimizationConfig's own scalar keys that a --setup may override.
+TOP_LEVEL_KEYS = ('off_limb_control', 'base_position_control')
+
+
 def cost_ratios(predictor, runs, reference, known: dict) -> list:
     """Each kept problem's online final cost over its L-BFGS reference's."""
     ratios = []
@@ -58,8 +62,9 @@ def cost_ratios(predictor, runs, reference, known: dict) -> list:
 
 
 def parse_setup(text: str):
-    """``NAME:key=value,...`` -> (name, overrides of :class:`SolverConfig`); values
-    are true / false, ints, floats, None or strings."""
+    """``NAME:key=value,...`` -> (name, overrides of :class:`SolverConfig`, or of
+    :class:`OptimizationConfig` for its own keys such as ``off_limb_control``);
+    values are true / false, ints, floats, None or strings."""
     name, _, body = text.partition(':')
     if not name:
         raise SystemExit(f'set-up {text!r}: expected NAME:key=value,...')
@@ -136,7 +141,7 @@ def main(argv=None) -> int:
     configs = {'no_preparation': (base, False), 'prepared': (base, True),
                'speculative': (base.with_solver(speculative_step=True), True),
                'every_cycle': (base.with_solver(carried_cycles=0), False)}
-    predictors = {}
+    predictors, problems = {}, {}
     if args.setup:
         configs = {}
         for name, overrides in map(parse_setup, args.setup):
@@ -147,7 +152,12 @@ def main(argv=None) -> int:
                 predictors[name] = MotionPredictor.from_checkpoint(
                     args.model or models_path('hmp_default.safetensors'),
                     start=start_named(str(overrides.pop('start'))))
-            configs[name] = (base.with_solver(**overrides), prepare)
+            # Keys of OptimizationConfig itself (off_limb_control, ...) change the
+            # problem, so that set-up gets its own references below.
+            top = {k: overrides.pop(k) for k in list(overrides) if k in TOP_LEVEL_KEYS}
+            if top:
+                problems[name] = base.replace(**top)
+            configs[name] = (problems.get(name, base).with_solver(**overrides), prepare)
     cycles.goal_cycles(predictor, clips[:1], base, 5, 30)            # untimed warm-up
     runs = {name: [] for name in configs}
     for n, clip in enumerate(clips):
@@ -161,11 +171,13 @@ def main(argv=None) -> int:
     result = {name: summary(r, args.settle) for name, r in runs.items()}
     if args.reference_every:
         # After every timed cycle, so that the references do not disturb them.
-        reference, known = cycles.reference_config(OptimizationConfig.default()), {}
+        known = {}
         for name, r in runs.items():
-            # Each set-up's own problems: another start is another problem.
+            # Each set-up's own problems: another start or other weights are
+            # another problem.
+            reference = cycles.reference_config(problems.get(name, OptimizationConfig.default()))
             ratios = cost_ratios(predictors.get(name, predictor), r, reference,
-                                 known if name not in predictors else {})
+                                 known if name not in predictors and name not in problems else {})
             result[name]['cost_ratio_median'] = float(np.median(ratios)) if ratios else None
             result[name]['cost_ratio_p75'] = float(np.percentile(ratios, 75)) if ratios else None
             result[name]['cost_ratio_p90'] = float(np.percentile(ratios, 90)) if ratios else None

@@ -101,3 +101,20 @@ DEFAULT_BASE_HEIGHT = 0.383 + 0.35 + 0.059
 def children(joint: Optional[str]) -> List[str]:
     """Joints whose parent is ``joint`` (None = base)."""
     return [name for name, parent in JOINTS if parent == joint]
+
+
+def limb_of(key_point: str) -> Tuple[str, ...]:
+    """The joints whose rotations move ``key_point`` and nothing off its limb:
+    its ancestors up to the first that branches (the torso) or the base.
+
+    ``limb_of('lWrist')`` is ``('lElbow', 'lShoulder', 'linnerShoulder')``; the
+    pelvis (the base origin) has no limb."""
+    limb = []
+    joint = JOINT_PARENT.get(key_point)
+    while joint is not None:
+        limb.append(joint)
+        parent = JOINT_PARENT[joint]
+        if parent is None or len(children(parent)) > 1:
+            break
+        joint = parent
+    return tuple(limb)

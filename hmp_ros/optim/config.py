@@ -15,7 +15,7 @@ from typing import Any, Mapping, Optional, Union
 
 
 from hmp_ros.safe_io import YamlFileError, load_yaml, one_line
-from hmp_ros.skeleton import KEY_POINT_INDEX
+from hmp_ros.skeleton import JOINT_NAMES, KEY_POINT_INDEX, KEY_POINTS, limb_of, rotation_slice
 
 from .costs import HUMAN_ROBOT_FORMS, SMOOTHNESS_VARIANTS
 
@@ -121,17 +121,25 @@ class OptimizationConfig:
     base_position_control: float = 1.0     # c_c's weight on delta's base-position channels
                                            # for goals off the base, relative to the others
                                            # (1: the paper's ||delta||^2)
+    off_limb_control: float = 1.0          # c_c's weight on delta's channels off the goal
+                                           # key point's limb (skeleton.limb_of), relative
+                                           # to the limb's (1: the paper's ||delta||^2)
 
     def control_channel_weights(self, goal_index: Optional[int] = None
                                 ) -> Optional['torch.Tensor']:
         """(66,) relative weights of c_c per channel of delta for a goal on key point
         ``goal_index`` (None: no goal), or None when all are 1 (always for a goal
         on the pelvis, which the base has to carry there)."""
-        if self.base_position_control == 1.0 or goal_index == KEY_POINT_INDEX['pelvis']:
+        off_limb = 1.0 if goal_index is None else self.off_limb_control
+        if goal_index == KEY_POINT_INDEX['pelvis'] \
+                or (self.base_position_control == 1.0 and off_limb == 1.0):
             return None
         import torch
-        weights = torch.ones(66, dtype=torch.float64)
-        weights[:3] = self.base_position_control
+        weights = torch.full((66,), float(off_limb), dtype=torch.float64)
+        if goal_index is not None:
+            for joint in limb_of(KEY_POINTS[goal_index]):
+                weights[rotation_slice(JOINT_NAMES.index(joint) + 1)] = 1.0
+        weights[:3] *= self.base_position_control
         return weights
 
     @classmethod
@@ -277,5 +285,6 @@ def _check(cls, name, value, key):
         return value
     if name == 'warm_start_shift':
         return _number(value, key, nonnegative=True, integer=True)
-    return _number(value, key, positive=name in ('alpha', 'base_position_control'),
+    return _number(value, key, positive=name in ('alpha', 'base_position_control',
+                                                       'off_limb_control'),
                    nonnegative=True)
