@@ -159,6 +159,31 @@ delta_mode: acceleration
 # reaching). So the default stays the paper's; 1000 is for offline use.
 base_position_control: 1.0
 
+# c_c's weight on delta's channels off the goal key point's limb (for a wrist:
+# the elbow, shoulder and inner shoulder, hmp_ros.skeleton.limb_of), relative
+# to the limb's, for a person standing; never for a goal on the pelvis. Not in
+# the paper (1 = its plain ||delta||^2). With 1, the cheapest way to a hand goal
+# bends the torso and the base, which moves every other key point away from
+# where the person goes. Picked on the leave-one-style-out folds' reaching
+# windows (64 a fold, docs/results/loso/limb): goal-informed / network body
+# error at 1 s, mean of the six held-out styles, 1.15 with 1, 0.78 with 100,
+# 0.73 with 1000, 0.74 with 10000.
+off_limb_control: 1000.0
+# The limb alone only where it can do the reaching: a person standing (the
+# base's x-y travel over the observed second at most standing_travel metres;
+# none from moving_travel) and a goal within arm's reach (its x-y distance from
+# the base now at most within_reach; none from beyond_reach), log-linearly in
+# between on each. A walking person, or one about to walk to a goal, carries it
+# with the whole body: on the training split's reaching windows the travel is
+# at most 0.04 m and the goal at most 0.50 m from the base, on its walking
+# windows (wrist 1 s ahead) 99 % travel at least 0.5 m and have the goal at
+# least 0.52 m away. Without these gates the goal probe's walks (each starting
+# from standing) missed the goal by a median 5.4 cm (1.0 cm with the paper's).
+standing_travel: 0.1
+moving_travel: 0.3
+within_reach: 0.5
+beyond_reach: 0.7
+
 # Steps the previous cycle's solution is shifted by to warm-start the next
 # (one prediction cycle per frame).
 warm_start_shift: 1

@@ -90,7 +90,7 @@ from . import state as state_layout
 from .kinematics import HumanModel
 from .model.predictor import MotionPredictor, PreparedRollout
 from .optim.config import OptimizationConfig
-from .optim.problem import HumanTask, MotionProblem
+from .optim.problem import HumanTask, MotionProblem, observed_base_travel
 from .optim.solver import SolveResult, WarmStart
 from .scene.primitives import Scene
 from .skeleton import KEY_POINT_INDEX, KEY_POINTS, NUM_ROTATIONS, STATE_DIM, STATE_NAMES
@@ -1042,7 +1042,8 @@ class OnlinePredictor:
             start_points = human.torch_key_points(
                 torch.as_tensor(history[-1:], dtype=dtype), 'expmap')[0]
         task = HumanTask(rollout, key_points_fn, horizon, goal=goal, goal_index=goal_index,
-                         start_points=start_points, batched=True)
+                         start_points=start_points, batched=True,
+                         base_travel=float(observed_base_travel(history)))
         task.companion_deltas = companions
         problem = MotionProblem(self.config, task, scene=scene, dtype=dtype)
 

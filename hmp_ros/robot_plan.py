@@ -41,7 +41,7 @@ from .model.predictor import PreparedRollout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
 from .optim.config import OptimizationConfig
 from .optim.gauss_newton import ROBOT_BLOCK_SHARE
-from .optim.problem import HumanTask, MotionProblem, RobotTask
+from .optim.problem import HumanTask, MotionProblem, RobotTask, observed_base_travel
 from .optim.solver import WarmStart
 from .robot.model import RobotModel
 from .skeleton import STATE_DIM
@@ -268,7 +268,8 @@ class JointPlanner:
         task = HumanTask(rollout, key_points_fn, self.horizon, goal=human_goal,
                          goal_index=online.goal_key_index(self.person),
                          start_points=start_points, batched=True, reference_states=network,
-                         reference_key_points=network_points)
+                         reference_key_points=network_points,
+                         base_travel=float(observed_base_travel(history)))
         task.rollout_seconds = predict_time
         robot_task = RobotTask(self.robot, self._state.q, goal=self._goal, frame=self.frame,
                                step_time=1.0 / online.rate)

@@ -156,7 +156,8 @@ def reach_fold(args, style: str, checkpoint: Path, plots: Path) -> dict:
     from hmp_ros.optim.config import OptimizationConfig
     shipped = OptimizationConfig.default()       # what experiments.run solves with
     result['optimization'] = {'delta_mode': shipped.delta_mode,
-                              'base_position_control': shipped.base_position_control}
+                              'base_position_control': shipped.base_position_control,
+                              'off_limb_control': shipped.off_limb_control}
     result['style'] = style
     result['start'] = args.start
     result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
@@ -192,10 +193,13 @@ def _reaching_cell(path: Path) -> str:
         return ' | '
     result = json.loads(path.read_text())
     m = result['methods']
-    factor = result.get('optimization', {}).get('base_position_control')
+    optimization = result.get('optimization', {})
+    factor = optimization.get('base_position_control')
+    limb = optimization.get('off_limb_control', 1.0)    # before 2026-12-17 21:00: the paper's
     net = m['network']['body'][-1]
     return (f"{m['optimized_goal']['body'][-1] / net:.2f} | {net / m['zero_velocity']['body'][-1]:.2f} "
-            f"({result['n_windows']}" + ('' if factor is None else f', base {factor:g}') + ')')
+            f"({result['n_windows']}" + ('' if factor is None else f', base {factor:g}')
+            + f', off-limb {limb:g})')
 
 
 def summary(results_dir: Path) -> str:
@@ -205,7 +209,7 @@ def summary(results_dir: Path) -> str:
              "style's training-split clips. Body error (sum over the 9 key points, metres). "
              "Reaching: the goal-informed body error at 1 s over the network's, and the "
              "network's over zero velocity's, on the style's raise-onset windows "
-             '(`--reaching`; their number and `base_position_control` in brackets).', '']
+             '(`--reaching`; their number, `base_position_control` and `off_limb_control` in brackets).', '']
     for config_dir in sorted(p for p in results_dir.iterdir() if p.is_dir()):
         paths = sorted(p for p in config_dir.glob('*.json') if not p.name.endswith('.reaching.json'))
         folds = [json.loads(p.read_text()) for p in paths]
@@ -221,7 +225,7 @@ def summary(results_dir: Path) -> str:
                   '| below const. vel. at every horizon | first frame: net / const. vel. '
                   '| reaching: goal / net at 1 s | reaching: net / zero vel. at 1 s |',
                   '|---|---|---|---|---|---|---|---|']
-        ratios = []
+        ratios, reaching = [], []
         for path, fold in zip(paths, folds):
             m = fold['methods']
             net, zv, cv = (m[k]['body'] for k in ('network', 'zero_velocity', 'constant_velocity'))
@@ -231,8 +235,15 @@ def summary(results_dir: Path) -> str:
                          f'{net[-1] / cv[-1]:.3f} | {"yes" if below else "no"} | '
                          f'{net[0] / cv[0]:.2f} | '
                          f'{_reaching_cell(path.with_suffix(".reaching.json"))} |')
+            reached = path.with_suffix('.reaching.json')
+            if reached.exists():
+                r = json.loads(reached.read_text())['methods']
+                reaching.append(r['optimized_goal']['body'][-1] / r['network']['body'][-1])
         lines += ['', f'Mean network / zero velocity at 1 s over {len(ratios)} folds: '
                   f'**{sum(ratios) / len(ratios):.3f}**', '']
+        if reaching:
+            lines += [f'Mean reaching goal-informed / network at 1 s over {len(reaching)} folds: '
+                      f'**{sum(reaching) / len(reaching):.3f}** (target: at most 0.7)', '']
     return '\n'.join(lines) + '\n'
 
 

@@ -30,7 +30,7 @@ from ..kinematics import HumanModel
 from ..model.predictor import MotionPredictor
 from ..online import OnlinePredictor
 from ..optim.config import OptimizationConfig
-from ..optim.problem import HumanTask, MotionProblem, RobotTask
+from ..optim.problem import HumanTask, MotionProblem, RobotTask, observed_base_travel
 from ..skeleton import KEY_POINT_INDEX
 from .data import Clip
 
@@ -224,7 +224,8 @@ def build_goal_problem(predictor: MotionPredictor, problem: GoalProblem,
     task = HumanTask(rollout, _key_points_fn(problem.human), problem.horizon, goal=problem.goal,
                      goal_index=problem.goal_index,
                      start_points=_start_points(problem.human, problem.history, predictor.dtype),
-                     batched=True, reference_states=network)
+                     batched=True, reference_states=network,
+                     base_travel=float(observed_base_travel(problem.history)))
     return MotionProblem(config, task, dtype=predictor.dtype), network
 
 
@@ -242,7 +243,8 @@ def solve_goal_reference(predictor: MotionPredictor, problem: GoalProblem,
     task = HumanTask(rollout, _key_points_fn(problem.human), problem.horizon, goal=problem.goal,
                      goal_index=problem.goal_index,
                      start_points=_start_points(problem.human, problem.history, predictor.dtype),
-                     batched=True, reference_states=network)
+                     batched=True, reference_states=network,
+                     base_travel=float(observed_base_travel(problem.history)))
     motion_problem = MotionProblem(config, task, dtype=predictor.dtype)
     result = motion_problem.solve(None)
     elapsed = time.perf_counter() - start
@@ -360,7 +362,8 @@ def solve_joint_reference(predictor: MotionPredictor, robot, problem: JointProbl
     network = rollout.predict(problem.horizon).detach()
     task = HumanTask(rollout, _key_points_fn(problem.human), problem.horizon, goal=None,
                      start_points=_start_points(problem.human, problem.history, predictor.dtype),
-                     batched=True, reference_states=network)
+                     batched=True, reference_states=network,
+                     base_travel=float(observed_base_travel(problem.history)))
     robot_task = RobotTask(robot, problem.robot_q, goal=problem.robot_goal, frame=frame,
                            step_time=1.0 / predictor.rate)
     motion_problem = MotionProblem(config, task, robot_task, dtype=predictor.dtype)

@@ -149,6 +149,7 @@ def _optimise(predictor, windows: Sequence[Window], horizon: int, config, goals,
               scenes=None, init=None):
     """Optimised states (list of (T, 66)), deltas and per-batch solver summaries."""
     from ..optim.batch import BatchHumanProblem, batch_key_points, chunks
+    from ..optim.problem import observed_base_travel
 
     states, deltas, runs = [], [], []
     for part in chunks(len(windows), BATCH):
@@ -163,7 +164,7 @@ def _optimise(predictor, windows: Sequence[Window], horizon: int, config, goals,
             horizon, np.asarray(goals)[part], np.asarray(goal_index)[part],
             start_points=np.stack([w.last_points for w in group]),
             scenes=None if scenes is None else scenes[part],
-            dtype=torch.float64)
+            dtype=torch.float64, base_travel=observed_base_travel(history.numpy()))
         result = problem.solve(None if init is None else init[part])
         states += list(result.states.numpy())
         deltas.append(result.delta)

@@ -22,6 +22,7 @@ from hmp_ros.scene.primitives import Scene
 
 from . import costs
 from .config import OptimizationConfig
+from .problem import goal_reach
 from .solver import Evaluation, solve
 
 BatchRollout = Callable[[torch.Tensor], torch.Tensor]      # (B, T, 66) -> (B, T, 66)
@@ -46,7 +47,7 @@ class BatchHumanProblem:
     def __init__(self, config: OptimizationConfig, rollout: BatchRollout,
                  key_points_fn: BatchKeyPoints, horizon: int, goals, goal_index: Sequence[int],
                  start_points=None, scenes: Optional[Sequence[Optional[Scene]]] = None,
-                 dtype: torch.dtype = torch.float64):
+                 dtype: torch.dtype = torch.float64, base_travel=None):
         self.config = config
         self.rollout = rollout
         self.key_points_fn = key_points_fn
@@ -60,7 +61,15 @@ class BatchHumanProblem:
         if self.goal_index.shape != (self.batch,):
             raise ValueError(f'goal_index must have {self.batch} entries')
         # c_c's channel weights of each window (B, 1, 66), or None when all are 1.
-        weights = [config.control_channel_weights(int(i)) for i in self.goal_index]
+        # ``base_travel`` (B,): each window's observed base travel (HumanTask).
+        travel = [None] * self.batch if base_travel is None else [float(t) for t in base_travel]
+        if len(travel) != self.batch:
+            raise ValueError(f'{len(travel)} base travels for {self.batch} windows')
+        reach = [None] * self.batch if start_points is None else [
+            goal_reach(g, p) for g, p in zip(np.asarray(goals, dtype=np.float64),
+                                            np.asarray(start_points, dtype=np.float64))]
+        weights = [config.control_channel_weights(int(i), t, r)
+                   for i, t, r in zip(self.goal_index, travel, reach)]
         self._control_weights = None if all(w is None for w in weights) else torch.stack(
             [torch.ones(66, dtype=torch.float64) if w is None else w for w in weights])[:, None]
         self.start_points = None if start_points is None else torch.as_tensor(

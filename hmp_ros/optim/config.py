@@ -121,16 +121,48 @@ class OptimizationConfig:
     base_position_control: float = 1.0     # c_c's weight on delta's base-position channels
                                            # for goals off the base, relative to the others
                                            # (1: the paper's ||delta||^2)
-    off_limb_control: float = 1.0          # c_c's weight on delta's channels off the goal
+    off_limb_control: float = 1000.0       # c_c's weight on delta's channels off the goal
                                            # key point's limb (skeleton.limb_of), relative
-                                           # to the limb's (1: the paper's ||delta||^2)
+                                           # to the limb's, for a person standing (1: the
+                                           # paper's ||delta||^2)
+    standing_travel: float = 0.1           # m: observed base travel (x-y, over the history)
+                                           # up to which off_limb_control applies in full
+    moving_travel: float = 0.3             # m: from which it does not apply (1); log-linear
+                                           # in between
+    within_reach: float = 0.5              # m: goal's x-y distance from the base now up to
+                                           # which off_limb_control applies in full
+    beyond_reach: float = 0.7              # m: from which it does not apply (1)
 
-    def control_channel_weights(self, goal_index: Optional[int] = None
+    def off_limb_factor(self, base_travel: Optional[float],
+                        goal_reach: Optional[float] = 0.0) -> float:
+        """c_c's weight off the goal's limb for a person whose base travelled
+        ``base_travel`` metres (x-y) over the observed history, with the goal
+        ``goal_reach`` metres (x-y) from where the base is now: a person standing
+        reaches a goal within arm's length with the limb; a walking one, or a
+        goal beyond reach, is carried by the whole body. Either unknown (None):
+        1, the paper's plain ||delta||^2."""
+        if base_travel is None or goal_reach is None or self.off_limb_control == 1.0:
+            return 1.0
+        if not (math.isfinite(base_travel) and math.isfinite(goal_reach)):
+            return 1.0
+
+        def share(value: float, low: float, high: float) -> float:
+            return min(1.0, max(0.0, (float(value) - low) / (high - low)))
+
+        limb = (1.0 - share(base_travel, self.standing_travel, self.moving_travel)) \
+            * (1.0 - share(goal_reach, self.within_reach, self.beyond_reach))
+        return float(self.off_limb_control ** limb)
+
+    def control_channel_weights(self, goal_index: Optional[int] = None,
+                                base_travel: Optional[float] = None,
+                                goal_reach: Optional[float] = None
                                 ) -> Optional['torch.Tensor']:
         """(66,) relative weights of c_c per channel of delta for a goal on key point
-        ``goal_index`` (None: no goal), or None when all are 1 (always for a goal
-        on the pelvis, which the base has to carry there)."""
-        off_limb = 1.0 if goal_index is None else self.off_limb_control
+        ``goal_index`` (None: no goal), ``goal_reach`` metres from the base of a
+        person whose base travelled ``base_travel`` metres over the history
+        (:meth:`off_limb_factor`), or None when all are 1 (always for a goal on
+        the pelvis, which the base has to carry there)."""
+        off_limb = 1.0 if goal_index is None else self.off_limb_factor(base_travel, goal_reach)
         if goal_index == KEY_POINT_INDEX['pelvis'] \
                 or (self.base_position_control == 1.0 and off_limb == 1.0):
             return None
@@ -198,7 +230,13 @@ def _build(cls, data: Mapping[str, Any], where: str):
             values[name] = _build(nested[name], {} if value is None else value, key)
         else:
             values[name] = _check(cls, name, value, key)
-    return cls(**values)
+    built = cls(**values)
+    if cls is OptimizationConfig:
+        for low, high in (('standing_travel', 'moving_travel'), ('within_reach', 'beyond_reach')):
+            if not getattr(built, low) < getattr(built, high):
+                raise ConfigError(f'{where}: {low} ({getattr(built, low):g}) must be below '
+                                  f'{high} ({getattr(built, high):g})')
+    return built
 
 
 def _number(value, key, positive=False, nonnegative=False, integer=False):
@@ -286,5 +324,6 @@ def _check(cls, name, value, key):
     if name == 'warm_start_shift':
         return _number(value, key, nonnegative=True, integer=True)
     return _number(value, key, positive=name in ('alpha', 'base_position_control',
-                                                       'off_limb_control'),
+                                                       'off_limb_control', 'moving_travel',
+                                                       'beyond_reach'),
                    nonnegative=True)

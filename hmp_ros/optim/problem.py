@@ -38,6 +38,25 @@ def _tensor(value, dtype, what: str, size: Optional[int] = None) -> torch.Tensor
     return t
 
 
+def observed_base_travel(history) -> np.ndarray:
+    """Metres the base moved in x-y from the first to the last frame of
+    ``history`` (..., H, 66): about 0 for a person standing, about 1 for one
+    walking a second."""
+    history = np.asarray(history, dtype=np.float64)
+    return np.linalg.norm(history[..., -1, :2] - history[..., 0, :2], axis=-1)
+
+
+def goal_reach(goal, start_points) -> Optional[float]:
+    """Metres in x-y from the base origin now (``start_points`` (9, 3), the
+    pelvis key point) to ``goal``, or None without either."""
+    if goal is None or start_points is None:
+        return None
+    goal = np.asarray(torch.as_tensor(goal).detach().cpu(), dtype=np.float64).reshape(-1)
+    base = np.asarray(torch.as_tensor(start_points).detach().cpu(),
+                      dtype=np.float64).reshape(-1, 3)[KEY_POINT_INDEX['pelvis']]
+    return float(np.linalg.norm(goal[:2] - base[:2]))
+
+
 class HumanTask:
     """The human side: rollout, kinematics, horizon, and optionally a goal.
 
@@ -51,6 +70,11 @@ class HumanTask:
     ``reference_states`` (T, 66), if known, are ``rollout(0)`` (the network's
     own prediction): it saves the problem that rollout, and
     ``reference_key_points`` (T, 9, 3), if known, their key points.
+    ``base_travel``: metres the person's base moved in x-y over the observed
+    history (:func:`observed_base_travel`), which decides whether a hand goal
+    is reached with the limb (a person standing) or the whole body
+    (:meth:`OptimizationConfig.off_limb_factor`); None: unknown, the paper's
+    plain ``||delta||^2``.
     ``companion_deltas`` (C', T, 66): rows for the companion histories of a
     rollout that has them (:meth:`PreparedRollout.rollout_with_companions`);
     the Gauss-Newton solver's first pass carries them and leaves their states in
@@ -61,7 +85,8 @@ class HumanTask:
                  goal=None, goal_index: int = KEY_POINT_INDEX['rWrist'], start_points=None,
                  obstacle_points: Optional[Sequence[int]] = None, batched: bool = False,
                  reference_states: Optional[torch.Tensor] = None,
-                 reference_key_points: Optional[torch.Tensor] = None):
+                 reference_key_points: Optional[torch.Tensor] = None,
+                 base_travel: Optional[float] = None):
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f'horizon must be a positive integer, got {horizon!r}')
         if not 0 <= int(goal_index) < len(KEY_POINTS):
@@ -72,6 +97,7 @@ class HumanTask:
         self.goal = goal
         self.goal_index = int(goal_index)
         self.start_points = start_points
+        self.base_travel = None if base_travel is None else float(base_travel)
         self.obstacle_points = list(range(len(KEY_POINTS))) if obstacle_points is None \
             else [int(i) for i in obstacle_points]
         self.batched = bool(batched)
@@ -161,8 +187,7 @@ class MotionProblem:
         self.horizon = human.horizon if human is not None else None
         w = config.weights
         self._w = w
-        self._control_weights = config.control_channel_weights(
-            None if human is None else human.goal_index)
+        self._control_weights = None
         # Fixed inputs, converted once.
         if human is not None:
             self._human_goal = None if human.goal is None else _tensor(
@@ -171,6 +196,9 @@ class MotionProblem:
                 raise ValueError('human goal must have 2 or 3 values')
             self._start_points = None if human.start_points is None else _tensor(
                 human.start_points, self.dtype, 'start key points').reshape(-1, 3)
+            self._control_weights = config.control_channel_weights(
+                human.goal_index, human.base_travel,
+                goal_reach(human.goal, human.start_points))
         if robot is not None:
             if self.horizon is None:
                 raise ValueError('a robot-only problem is not supported: give the human task '

@@ -80,3 +80,37 @@ def test_bad_inputs_are_refused():
         HumanModel.from_urdf_string(rotated)
     with pytest.raises(ValueError, match='offsets missing'):
         HumanModel({'pelvis': (0, 0, 1)})
+
+
+@pytest.mark.parametrize('key_point', KEY_POINTS)
+def test_a_limb_moves_its_key_point_and_no_other_limb(key_point):
+    """limb_of(k): each rotation of it moves k, and none moves a key point on
+    another branch (the other arm, the legs, the base origin)."""
+    from hmp_ros.skeleton import JOINT_NAMES, limb_of, rotation_slice
+
+    human = HumanModel.default()
+    s = random_states(1, seed=5)
+    k = KEY_POINTS.index(key_point)
+    before = human.key_points(s)[0]
+    limb = limb_of(key_point)
+    assert (key_point == 'pelvis') == (limb == ())
+    assert 'torso' not in limb and 'pelvis' not in limb
+    for joint in limb:
+        moved = s.copy()
+        moved[0, rotation_slice(JOINT_NAMES.index(joint) + 1)] += 0.3
+        shift = np.linalg.norm(human.key_points(moved)[0] - before, axis=-1)
+        assert shift[k] > 1e-3, joint
+        # Key points moved by this rotation: the chain below it only.
+        assert shift[KEY_POINTS.index('pelvis')] < 1e-12
+        assert all(shift[i] < 1e-12 for i, name in enumerate(KEY_POINTS)
+                   if joint not in _ancestors(name))
+
+
+def _ancestors(key_point):
+    from hmp_ros.skeleton import JOINT_PARENT
+
+    found, joint = [], JOINT_PARENT.get(key_point)
+    while joint is not None:
+        found.append(joint)
+        joint = JOINT_PARENT[joint]
+    return found

@@ -102,3 +102,46 @@ def test_optimising_experiments_need_a_model(tmp_path, test_split_clips, capsys)
                  '--split', 'all', '--no-model', '--out', str(tmp_path / 'o'),
                  '--cache-dir', str(tmp_path / 'c')])
     assert code == 1 and 'needs a network' in capsys.readouterr().err
+
+
+def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
+    """With the shipped model on real raises (the person stands: the base moved
+    less than standing_travel), the default c_c leaves delta off the goal's limb
+    nearly untouched, the paper's plain ||delta||^2 does not; both still bring
+    the wrist toward the goal."""
+    import torch
+
+    from hmp_ros.evaluation.experiments import _network, _optimise
+    from hmp_ros.model.predictor import MotionPredictor
+    from hmp_ros.optim.config import OptimizationConfig
+    from hmp_ros.optim.problem import observed_base_travel
+    from hmp_ros.resources import models_path
+    from hmp_ros.skeleton import JOINT_NAMES, limb_of, rotation_slice
+
+    raises = [c for c in test_split_clips if 'raise-up' in c.name]
+    windows = reaching_windows(load_motions(raises, cache_dir=tmp_path, progress=False))
+    travel = observed_base_travel(np.stack([w.observed for w in windows]))
+    shipped = OptimizationConfig.default().with_solver(max_iterations=20)
+    assert np.all(travel < shipped.standing_travel)
+    predictor = MotionPredictor.from_checkpoint(models_path('hmp_default.safetensors'),
+                                                dtype=torch.float64)
+    index = np.array([KEY_POINT_INDEX[w.wrist] for w in windows])
+    goals = np.stack([w.truth_points[-1, i] for w, i in zip(windows, index)])
+    network = _network(predictor, windows, 30)
+    net_miss = [np.linalg.norm(w.points(s)[-1, i] - g)
+                for w, s, i, g in zip(windows, network, index, goals)]
+    share = {}
+    for name, config in (('limb', shipped), ('paper', shipped.replace(off_limb_control=1.0))):
+        states, deltas, _ = _optimise(predictor, windows, 30, config, goals, index)
+        off = []
+        for w, delta in zip(windows, deltas):
+            on = torch.zeros(66, dtype=torch.bool)
+            for joint in limb_of(w.wrist):
+                on[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
+            energy = (delta.detach() ** 2).sum(0)
+            off.append(float(energy[~on].sum() / energy.sum()))
+        share[name] = np.mean(off)
+        miss = [np.linalg.norm(w.points(s)[-1, i] - g)
+                for w, s, i, g in zip(windows, states, index, goals)]
+        assert np.mean(miss) < 0.5 * np.mean(net_miss), name
+    assert share['limb'] < 0.05 < 0.5 < share['paper']

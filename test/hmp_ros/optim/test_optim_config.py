@@ -34,6 +34,10 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'smoothness': 'chomp'}, 'smoothness must be one of'),
     ({'delta_mode': 'jerk'}, 'delta_mode must be one of'),
     ({'base_position_control': 0}, 'base_position_control must be positive'),
+    ({'off_limb_control': 0}, 'off_limb_control must be positive'),
+    ({'standing_travel': 0.5}, r'standing_travel \(0.5\) must be below moving_travel \(0.3\)'),
+    ({'moving_travel': -1}, 'moving_travel must be positive'),
+    ({'beyond_reach': 0.4}, r'within_reach \(0.5\) must be below beyond_reach \(0.4\)'),
     ({'human_robot': {'form': 'barrier'}}, 'human_robot: form must be one of'),
     ({'human_robot': {'planar': 1}}, 'planar must be true or false'),
     ({'solver': {'max_iterations': 2.5}}, 'max_iterations must be an integer'),
@@ -59,3 +63,38 @@ def test_bad_files(tmp_path):
     bad.write_text('weights: [')
     with pytest.raises(ConfigError, match='not valid YAML'):
         OptimizationConfig.from_yaml(bad)
+
+
+def test_off_limb_weights_follow_the_observed_travel():
+    import math
+
+    import torch
+
+    from hmp_ros.skeleton import JOINT_NAMES, KEY_POINT_INDEX, rotation_slice
+
+    cfg = OptimizationConfig()            # off_limb_control 1000, travel 0.1 -> 0.3 m
+    wrist = KEY_POINT_INDEX['rWrist']
+    standing = cfg.control_channel_weights(wrist, base_travel=0.02, goal_reach=0.3)
+    limb = torch.zeros(66, dtype=torch.bool)
+    for joint in ('rElbow', 'rShoulder', 'rinnerShoulder'):
+        limb[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
+    assert torch.all(standing[limb] == 1.0)
+    assert torch.all(standing[~limb] == cfg.off_limb_control)
+    assert cfg.replace(base_position_control=10.0).control_channel_weights(
+        wrist, 0.0, 0.0)[0] == 10.0 * cfg.off_limb_control
+    # Walking, a goal beyond reach, or either unknown: the paper's plain ||delta||^2.
+    assert cfg.control_channel_weights(wrist, base_travel=1.0, goal_reach=0.3) is None
+    assert cfg.control_channel_weights(wrist, base_travel=0.0, goal_reach=1.2) is None
+    assert cfg.control_channel_weights(wrist, base_travel=None, goal_reach=0.3) is None
+    assert cfg.control_channel_weights(wrist, base_travel=0.0, goal_reach=None) is None
+    assert cfg.control_channel_weights(wrist, base_travel=float('nan'), goal_reach=0.3) is None
+    # Half way on either: log-linear; both half way: a quarter of the exponent.
+    root = math.sqrt(cfg.off_limb_control)
+    assert cfg.off_limb_factor(0.2, 0.0) == pytest.approx(root)
+    assert cfg.off_limb_factor(0.0, 0.6) == pytest.approx(root)
+    assert cfg.off_limb_factor(0.2, 0.6) == pytest.approx(cfg.off_limb_control ** 0.25)
+    assert cfg.off_limb_factor(0.1, 0.5) == cfg.off_limb_control
+    assert cfg.off_limb_factor(0.3, 0.0) == cfg.off_limb_factor(0.0, 0.7) == 1.0
+    # A goal on the pelvis is the base's to carry, standing or not.
+    assert cfg.control_channel_weights(KEY_POINT_INDEX['pelvis'], 0.0, 0.0) is None
+    assert cfg.replace(off_limb_control=1.0).control_channel_weights(wrist, 0.0, 0.0) is None

@@ -185,3 +185,23 @@ def test_guard_keeps_a_given_previous_robot_plan(standing_gru, key_points):
     assert torch.equal(result.variables['x'], previous)
     with pytest.raises(ValueError, match='fallback x has shape'):
         problem.solve(fallback={'x': previous[:3]})
+
+
+def test_the_limb_weighting_needs_a_person_standing_and_a_goal_in_reach(standing_gru, key_points):
+    """MotionProblem weights c_c off the wrist's limb only where the task says
+    the person stands (base_travel) and the goal is within reach of the base now."""
+    roll, _ = standing_gru
+    cfg = OptimizationConfig()
+    start = np.zeros((9, 3))
+    start[KEY_POINT_INDEX['pelvis']] = [1.0, 2.0, 0.9]
+
+    def weights(travel, goal):
+        task = HumanTask(roll, key_points, 10, goal=goal, goal_index=KEY_POINT_INDEX['rWrist'],
+                         start_points=start, base_travel=travel)
+        return MotionProblem(cfg, task, dtype=D).control_weights
+
+    near, far = [1.3, 2.2, 1.6], [2.5, 2.0, 1.2]
+    assert float(weights(0.0, near).max()) == cfg.off_limb_control
+    assert weights(0.0, far) is None            # 1.5 m away: the body has to go there
+    assert weights(0.8, near) is None           # walking
+    assert weights(None, near) is None          # travel unknown: the paper's term

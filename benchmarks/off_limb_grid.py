@@ -1,0 +1,108 @@
+#!/usr/bin/env python3
+"""How ``off_limb_control`` is picked: goal-informed reaching on the LOSO folds.
+
+    .venv/bin/python benchmarks/off_limb_grid.py --folds runs/loso/pw30_8000 \\
+        --weights 1,100,1000,10000 --out docs/results/loso/limb
+
+Each leave-one-style-out fold's last checkpoint (trained without its style)
+runs the reaching experiment (:func:`hmp_ros.evaluation.experiments.reaching`,
+the prediction started from the history) on up to ``--windows`` raise-onset
+windows of its style's training-split clips, once per weight: c_c's weight on
+delta's channels off the goal wrist's limb, all else the shipped
+``config/optimization.yaml``. Reported per weight and fold: the goal-informed
+body error at 1 s over the network's, and the wrist's distance to its goal at
+1 s. The rule the shipped weight was picked by: the lowest mean ratio over the
+folds. The test split is never read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hmp_ros import dataset  # noqa: E402
+from hmp_ros.evaluation.experiments import reaching  # noqa: E402
+from hmp_ros.model.history_start import start_named  # noqa: E402
+from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
+from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
+from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--data', type=Path, default=ROOT.parent / 'shared/data/bandai-namco-2')
+    parser.add_argument('--folds', type=Path, default=ROOT / 'runs/loso/pw30_8000',
+                        help='directory of <style>.safetensors fold runs')
+    parser.add_argument('--weights', default='1,100,1000,10000')
+    parser.add_argument('--windows', type=int, default=64, help='raise-onset windows a fold (64)')
+    parser.add_argument('--style', action='append', default=[], help='only these folds')
+    parser.add_argument('--out', type=Path, default=None)
+    args = parser.parse_args(argv)
+    weights = [float(w) for w in args.weights.split(',')]
+    if any(w <= 0 for w in weights):
+        parser.error('--weights must be positive')
+    torch.set_num_threads(1)
+    styles = args.style or sorted({dataset.style_of(m.name)
+                                   for m in dataset.load_motions([args.data], split='train',
+                                                                 progress=False)})
+    shipped = OptimizationConfig.default()
+    results = {}
+    for style in styles:
+        checkpoint = last_checkpoint_path(args.folds / f'{style}.safetensors')
+        if not checkpoint.exists():
+            parser.error(f'{checkpoint}: no fold checkpoint (scripts/leave_one_style_out.py)')
+        motions = [m for m in dataset.scoring_motions([args.data], style, progress=False)
+                   if dataset.content_of(m.name).startswith('raise-up')]
+        predictor = MotionPredictor.from_checkpoint(checkpoint, dtype=torch.float64,
+                                                    start=start_named('history'))
+        predictor.use_delta_mode(shipped.delta_mode)
+        results[style] = {}
+        for weight in weights:
+            started = time.perf_counter()
+            report, _ = reaching(predictor, motions, shipped.replace(off_limb_control=weight),
+                                 max_windows=args.windows)
+            m = report['methods']
+            ratio = m['optimized_goal']['body'][-1] / m['network']['body'][-1]
+            results[style][f'{weight:g}'] = {
+                'goal_over_network_1s': ratio, 'windows': report['n_windows'],
+                'wrist_to_goal_1s_m': m['optimized_goal']['wrist'][-1],
+                'network_wrist_1s_m': m['network']['wrist'][-1],
+                'body': {k: m[k]['body'] for k in ('zero_velocity', 'network', 'optimized_goal')},
+                'wall_s': time.perf_counter() - started}
+            print(f'[off-limb grid] {style} x {weight:g}: goal / network at 1 s {ratio:.3f}, '
+                  f"wrist {m['optimized_goal']['wrist'][-1] * 100:.1f} cm from the goal",
+                  file=sys.stderr, flush=True)
+    lines = ['| off_limb_control | ' + ' | '.join(styles) + ' | mean | folds at most 0.7 |',
+             '|---' * (len(styles) + 3) + '|']
+    for weight in weights:
+        key = f'{weight:g}'
+        ratios = [results[s][key]['goal_over_network_1s'] for s in styles]
+        lines.append(f'| {key} | ' + ' | '.join(f'{r:.3f}' for r in ratios)
+                     + f' | **{sum(ratios) / len(ratios):.3f}** | {sum(r <= 0.7 for r in ratios)} |')
+    table = '\n'.join(lines)
+    print(table)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / 'off_limb_grid.json').write_text(json.dumps(
+            {'folds': str(args.folds), 'windows': args.windows, 'weights': weights,
+             'results': results}, indent=1))
+        (args.out / 'README.md').write_text(
+            '# `off_limb_control` on the leave-one-style-out folds\n\n'
+            f'`benchmarks/off_limb_grid.py --folds {args.folds} --weights {args.weights} '
+            f'--windows {args.windows}`: goal-informed / network body error at 1 s on each '
+            "held-out style's raise-onset windows (the wrist goal at 1 s), the prediction "
+            'started from the history, all else the shipped optimisation settings.\n\n'
+            + table + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
