@@ -36,6 +36,11 @@ from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
 from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 
 
+def _shown(path: Path) -> str:
+    path = path.resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--data', type=Path, default=ROOT.parent / 'shared/data/bandai-namco-2')
@@ -92,11 +97,11 @@ def main(argv=None) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / 'off_limb_grid.json').write_text(json.dumps(
-            {'folds': str(args.folds), 'windows': args.windows, 'weights': weights,
+            {'folds': _shown(args.folds), 'windows': args.windows, 'weights': weights,
              'results': results}, indent=1))
         (args.out / 'README.md').write_text(
             '# `off_limb_control` on the leave-one-style-out folds\n\n'
-            f'`benchmarks/off_limb_grid.py --folds {args.folds} --weights {args.weights} '
+            f'`benchmarks/off_limb_grid.py --folds {_shown(args.folds)} --weights {args.weights} '
             f'--windows {args.windows}`: goal-informed / network body error at 1 s on each '
             "held-out style's raise-onset windows (the wrist goal at 1 s), the prediction "
             'started from the history, all else the shipped optimisation settings.\n\n'

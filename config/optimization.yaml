@@ -178,7 +178,10 @@ off_limb_control: 1000.0
 # at most 0.04 m and the goal at most 0.50 m from the base, on its walking
 # windows (wrist 1 s ahead) 99 % travel at least 0.5 m and have the goal at
 # least 0.52 m away. Without these gates the goal probe's walks (each starting
-# from standing) missed the goal by a median 5.4 cm (1.0 cm with the paper's).
+# from standing) missed the goal by a median 5.4 cm; gated 1.4 cm, 1.2 cm with
+# the paper's c_c in the same minutes. hmp bench's goal cycles (raise onsets,
+# all weighted) miss the goal by a median 3.7 cm against 0.9 cm with the
+# paper's (issue 8's target is 3 cm; README, "Real time").
 standing_travel: 0.1
 moving_travel: 0.3
 within_reach: 0.5

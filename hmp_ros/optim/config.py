@@ -134,7 +134,7 @@ class OptimizationConfig:
     beyond_reach: float = 0.7              # m: from which it does not apply (1)
 
     def off_limb_factor(self, base_travel: Optional[float],
-                        goal_reach: Optional[float] = 0.0) -> float:
+                        goal_reach: Optional[float]) -> float:
         """c_c's weight off the goal's limb for a person whose base travelled
         ``base_travel`` metres (x-y) over the observed history, with the goal
         ``goal_reach`` metres (x-y) from where the base is now: a person standing

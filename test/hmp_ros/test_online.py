@@ -407,8 +407,10 @@ def test_late_frames_ride_in_the_cycle_passes(network, motion, optimise):
     alone = a.step()
     prediction, answers = b.step_with_late(None, late)
     assert [p.last_stamp_ns for p in answers] == late
-    # float32 rounding of the larger batch, through a solve's iterations: 1e-3
-    np.testing.assert_allclose(prediction.states_urdf, alone.states_urdf, atol=1e-3)
+    # float32 rounding of the larger batch, through a solve's iterations: 2e-3
+    # (the limb-weighted c_c of a person standing makes the step stiffer: 1.1e-3
+    # measured, 2e-5 with the paper's plain ||delta||^2; 1 mrad is 1 mm at 1 m)
+    np.testing.assert_allclose(prediction.states_urdf, alone.states_urdf, atol=2e-3)
     assert prediction.optimised == alone.optimised == optimise
     for got, want in zip(answers, expected):
         assert got.reason == want.reason

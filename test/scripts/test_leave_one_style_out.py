@@ -87,3 +87,32 @@ def test_a_fold_trained_and_scored_with_one_start_is_not_trained_again(loso, tmp
     assert not loso.trained_already(args, 'pw30_8000', 'normal')
     assert not loso.trained_already(argparse.Namespace(results=tmp_path, steps=400),
                                     'pw30_8000', 'elderly')
+
+
+def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_path):
+    import json
+
+    def methods(net, zero, const, goal=None):
+        m = {'network': {'body': [net]}, 'zero_velocity': {'body': [zero]},
+             'constant_velocity': {'body': [const]}}
+        if goal is not None:
+            m['optimized_goal'] = {'body': [goal]}
+        return m
+
+    fold = tmp_path / 'pw30_8000_history'
+    fold.mkdir()
+    for style, goal, limb in (('active', 0.8, 1000.0), ('normal', 0.6, None)):
+        (fold / f'{style}.json').write_text(json.dumps(
+            {'style': style, 'n_windows': 10, 'start': 'history',
+             'fold': {'augment': 'all', 'steps': 8000, 'network': [3, 256]},
+             'methods': methods(0.5, 2.0, 1.0)}))
+        optimisation = {'base_position_control': 1.0}
+        if limb is not None:
+            optimisation['off_limb_control'] = limb
+        (fold / f'{style}.reaching.json').write_text(json.dumps(
+            {'n_windows': 64, 'optimization': optimisation,
+             'methods': methods(1.0, 2.0, 1.5, goal)}))
+    text = loso.summary(tmp_path)
+    assert '| 0.80 | 0.50 (64, base 1, off-limb 1000) |' in text
+    assert '| 0.60 | 0.50 (64, base 1, off-limb 1) |' in text     # before the setting existed
+    assert 'goal-informed / network at 1 s over 2 folds: **0.700**' in text
