@@ -1,0 +1,192 @@
+# Motion optimisation settings (hmp_ros.optim.config.OptimizationConfig).
+#
+# Total cost of the seed paper, c(delta, x) = sum_i lambda_i c_i:
+#   human:  lambda_1 c_c + lambda_2 c_g + lambda_3 c_o
+#   robot:  lambda_4 c_Rg + lambda_5 c_Ro + lambda_6 c_smooth
+#   joint:  lambda_7 c_j
+# Units: delta is added to the network's per-frame velocity (metres or
+# radians per frame at 30 Hz) and acts on every later step, so a small delta
+# moves the prediction a lot; goals are squared metres. The weights below
+# were chosen on the constant-velocity rollout (hmp_ros.optim.rollouts):
+# they reach goals to well under 1 cm, keep the key points out of the
+# obstacle, and give a collision-free crossing with a small detour.
+weights:
+  control: 1000.0          # lambda_1: ||delta||^2, keeps the prediction near the network's
+  goal: 1000.0             # lambda_2: ||key point at T - goal||^2 (hand or pelvis)
+  obstacle: 1.0            # lambda_3: sum_t exp(-alpha SDF(p_t)) |p_t - p_{t-1}| over the 9 key points
+  robot_goal: 1000.0       # lambda_4: ||robot frame at T - goal||^2
+  robot_obstacle: 1.0      # lambda_5: as lambda_3 for the robot frame, SDF minus its body radius
+  robot_smoothness: 1000.0 # lambda_6: (x - x_now)^T K (x - x_now) per robot coordinate (accelerations)
+  human_robot: 1.0e+5      # lambda_7: c_j (form below); 0 turns the joint objective off
+  # Not in the paper: with only K's accelerations a planned robot may loop or
+  # jump at any speed. c_v = sum_t |x_t - x_{t-1}|^2 (kinetic energy per step)
+  # makes a detour cost its length; c_s = sum max(0, |x_t - x_{t-1}| - v_max dt)^2
+  # holds every coordinate to its URDF velocity limit (a soft constraint).
+  robot_velocity: 1.0
+  robot_speed: 1.0e+7
+
+# Sharpness of the obstacle potential exp(-alpha SDF), 1/m: at 5 cm from a
+# surface the potential is exp(-1). Keep alpha * (deepest penetration) below
+# ~80: exp overflows float32 near 88 and the guard then falls back.
+alpha: 20.0
+
+# Robot smoothness matrix K: 'paper' is K exactly as printed in the seed
+# (banded 6, -4, 1 with a last diagonal entry of 1); it is indefinite (min
+# eigenvalue ~ -1.42), so x^T K x is unbounded below on its own. 'free_end'
+# is the sum of squared accelerations D^T D (positive semi-definite; it
+# differs from the printed K only in its last two rows). Both are applied to
+# x - x_now, i.e. the robot starts at rest where it is.
+smoothness: free_end
+
+# Metres from any human key point to the robot body surface below which a
+# crossing counts as a collision (plan_crossing's "collision").
+safety_distance: 0.2
+
+human_robot:
+  # 'paper': sum_t exp(-alpha |p_t - x_t|) Delta_H Delta_R, the seed's term.
+  #   With the product of arc lengths a standing agent costs nothing however
+  #   close, and the optimiser lowers it by slowing an agent or by large
+  #   detours; on the crossing it either still collides (moderate lambda_7)
+  #   or sends the human on a loop of metres (large lambda_7).
+  # 'margin': sum_t max(0, m - |p_t - x_t|)^2 with m = robot radius +
+  #   safety_distance + buffer: zero when clear, whatever the speeds. The
+  #   crossing experiment uses this one.
+  form: margin
+  alpha: 5.0      # 1/m, for the 'paper' form
+  planar: true    # distances in x-y (a mobile base beside a walking human)
+  buffer: 0.15    # m beyond safety_distance where the 'margin' form starts
+  # 'rigid': c_j sees the person's body of the network's own prediction,
+  # carried along by the base of the optimised one (a function of delta
+  # through the base translation only: the person steps aside as a whole).
+  # 'full': every key point of the optimised prediction.
+  human_points: rigid
+  # The person's share of c_j in the joint solve (the robot's plan always sees
+  # all of it). 0: the robot yields, the person is predicted as the network and
+  # their own goals say. 1: the person is pushed by c_j too (block-coordinate
+  # descent on the whole c_H + c_R + c_j).
+  human_share: 0.0
+
+solver:
+  # 'gauss_newton' (Levenberg-Marquardt on the squared residuals, the default:
+  # converges in a few rollouts, see hmp_ros/optim/gauss_newton.py) or 'lbfgs'
+  # (the reference). Joint human-robot problems are solved by blocks: the
+  # robot's trajectory with the human held, then the human with the robot held.
+  method: gauss_newton
+  max_iterations: 100       # L-BFGS iterations / Gauss-Newton linearisations
+  max_evaluations: null     # cost+gradient evaluations (each one rollout); null = 2.5 x iterations
+  wall_time: null           # seconds per solve; null = unlimited (set it in the online node)
+  history_size: 20          # L-BFGS memory
+  line_search: strong_wolfe # or null for fixed steps of lr
+  lr: 1.0
+  tolerance_grad: 1.0e-7
+  tolerance_change: 1.0e-9
+  damping: 1.0e-3           # Gauss-Newton: initial Levenberg-Marquardt damping (relative)
+  tolerance_cost: 1.0e-4    # Gauss-Newton: stop when a step lowers the cost by less than this share
+  delta_knots: 0            # Gauss-Newton: 0 = delta per step; K >= 2 = K knots, interpolated
+  delta_channels: all       # Gauss-Newton: 'all' or 'base_xy' (the base's x, y only)
+  max_robot_step: 0.2       # Gauss-Newton: m (rad) a robot coordinate may move per step; null = no limit
+  joint_rounds: 3           # Gauss-Newton: robot/human block rounds of a joint solve
+  # Gauss-Newton, goal-only problems (control + goal): after each linearisation,
+  # up to this many further steps on the goal rows corrected along each step
+  # taken (Broyden). One rollout each, no backward pass; 0 = off.
+  secant_steps: 2
+  # Gauss-Newton, goal-only problems, online: up to this many consecutive cycles
+  # start from the goal rows the previous cycle ended with (one rollout, no
+  # backward pass) before one linearises again (the exact gradient keeps the
+  # iteration on the true optimum); a carried step that does not lower the
+  # cost also linearises. 0 = every cycle linearises.
+  carried_cycles: 3
+  # Gauss-Newton, goal-only problems, online: take the carried step's trials from
+  # where the previous solution's goal point is expected, in the same rollout that
+  # evaluates the start point (one pass less a cycle). Off: the expectation is off
+  # by as much as the residual near convergence (bench clips: cycles 9 ms faster at
+  # the median, goal error 2.6 x as large).
+  speculative_step: false
+  # Gauss-Newton, goal-only problems, online: correct the carried goal rows in the
+  # rollout that evaluates the start point, by probes along the rows times each of
+  # this many time profiles (t/T)^p and along delta (3 x profiles + 1 more batch
+  # rows): the rows are then exact on that span. The network's sensitivity moves
+  # between cycles mostly in how it spreads over the horizon, which the profiles
+  # follow. Side by side on the bench's 12 reaching clips at 10 Hz (50 ms a solve,
+  # docs/results/bench/carried_probes): cost_ratio 3.42 -> 2.68, goal error p90
+  # 42 -> 19 mm, in the same cycle time; at 30 Hz (25 ms) they add 5-8 ms a cycle,
+  # so they are used only where wall_time is at least carried_probes_min_budget
+  # and below exact_min_budget (or unset). 0 = off.
+  carried_probes: 3
+  carried_probes_min_budget: 0.04   # s
+  # Gauss-Newton, goal-only problems, online: a solve with a wall_time of at least
+  # this linearises exactly every cycle and carries no rows (nor probes). An exact
+  # linearisation and its trial batch take about 40 ms on the reference 2-core CPU;
+  # where they fit, the exact step converges further in the same cycle time. Side by
+  # side on the bench's 12 reaching clips (docs/results/bench/exact_min_budget):
+  # at 10 Hz with 50 ms a solve (predictor_node's defaults) cost_ratio median 3.03
+  # -> 1.43 (the goal error's p90 34 against 13 mm: one exact step, no secant step
+  # after it), at 5 Hz with 100 ms 1.31 -> 1.15. null = always carry.
+  exact_min_budget: 0.045   # s
+  # Gauss-Newton, goal-only problems, online: a person's first goal cycle (no warm
+  # start, so no rows to carry) needs an exact linearisation and a trial, about
+  # 1.4 linearisations (31 ms here). 'solve': make them in the cycle, whatever the
+  # budget; 'defer': publish the network's own prediction (optimised false) and
+  # linearise after publication, in the preparation phase, so that the next cycle
+  # starts from those rows; 'auto': defer when wall_time is set and 1.4 x the last
+  # measured linearisation (30 ms until one is) would overrun it. Side by side on
+  # the bench's 12 reaching clips (docs/results/bench/cold_start): 'auto' took the
+  # in-cycle linearisations from 4 % of the cycles to none and the compute per
+  # frame p95 from 58 to 48 ms, but not the cycle p95 (37.0 against 37.5 ms), and
+  # each clip converged a cycle later (goal error p90 51 against 42 mm): 'solve'.
+  cold_start: solve
+
+# How delta passes the network's velocity skip (hmp_ros/model/network.py):
+# 'acceleration' (the paper's "additional acceleration term": delta_k repeats
+# in every later velocity; goals are reached within a cycle or two) or
+# 'velocity' (a one-step velocity change the network reacts to: bends the
+# rest of the body less, but needs many more solver steps; README, reaching).
+delta_mode: acceleration
+
+# c_c's weight on delta's base-position channels (the pelvis x, y, z),
+# relative to the joints' and the base rotation's, for a goal on any key point
+# but the pelvis (a goal on the pelvis, as in walking, obstacles and crossing,
+# always has 1: the base has to carry it). 1 = the paper's plain ||delta||^2.
+# With 1, a hand goal is cheapest reached by carrying the whole body toward
+# it, which moves every key point away from where the person goes: on the
+# 114 test-split reaching windows the goal-informed body error at 1 s is
+# 1.09 x the network's, 0.81 x with 1000 (32 windows: 0.80 with 100, 0.78
+# with 10000; held-out styles: no difference, mean 0.99 x with 1, 100, 1000).
+# But a weighted base leaves the goal to the joints, through the network, and
+# the online solver no longer converges within a cycle: the goal probe's
+# median wrist error 1.8 cm with 1, 4.3 cm with 100, 4.8 cm with 1000 (target
+# 3 cm); hmp bench goal error 0.5 cm -> 1.9 cm, p95 35.7 -> 46.6 ms (README,
+# reaching). So the default stays the paper's; 1000 is for offline use.
+base_position_control: 1.0
+
+# c_c's weight on delta's channels off the goal key point's limb (for a wrist:
+# the elbow, shoulder and inner shoulder, hmp_ros.skeleton.limb_of), relative
+# to the limb's, for a person standing; never for a goal on the pelvis. Not in
+# the paper (1 = its plain ||delta||^2). With 1, the cheapest way to a hand goal
+# bends the torso and the base, which moves every other key point away from
+# where the person goes. Picked on the leave-one-style-out folds' reaching
+# windows (64 a fold, docs/results/loso/limb): goal-informed / network body
+# error at 1 s, mean of the six held-out styles, 1.15 with 1, 0.78 with 100,
+# 0.73 with 1000, 0.74 with 10000.
+off_limb_control: 1000.0
+# The limb alone only where it can do the reaching: a person standing (the
+# base's x-y travel over the observed second at most standing_travel metres;
+# none from moving_travel) and a goal within arm's reach (its x-y distance from
+# the base now at most within_reach; none from beyond_reach), log-linearly in
+# between on each. A walking person, or one about to walk to a goal, carries it
+# with the whole body: on the training split's reaching windows the travel is
+# at most 0.04 m and the goal at most 0.50 m from the base, on its walking
+# windows (wrist 1 s ahead) 99 % travel at least 0.5 m and have the goal at
+# least 0.52 m away. Without these gates the goal probe's walks (each starting
+# from standing) missed the goal by a median 5.4 cm; gated 1.4 cm, 1.2 cm with
+# the paper's c_c in the same minutes. hmp bench's goal cycles (raise onsets,
+# all weighted) miss the goal by a median 3.7 cm against 0.9 cm with the
+# paper's (issue 8's target is 3 cm; README, "Real time").
+standing_travel: 0.1
+moving_travel: 0.3
+within_reach: 0.5
+beyond_reach: 0.7
+
+# Steps the previous cycle's solution is shifted by to warm-start the next
+# (one prediction cycle per frame).
+warm_start_shift: 1
