@@ -42,7 +42,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -186,20 +186,21 @@ def _write_json(target: Path, result: dict) -> None:
     tmp.replace(target)
 
 
-def _reaching_cell(path: Path) -> str:
-    """'goal-informed / network | network / zero velocity' at 1 s (windows), or two
-    empty cells without a run."""
+def _reaching_cell(path: Path) -> Tuple[str, Optional[float]]:
+    """('goal-informed / network | network / zero velocity' at 1 s (windows), the
+    goal-informed / network ratio), or two empty cells and None without a run."""
     if not path.exists():
-        return ' | '
+        return ' | ', None
     result = json.loads(path.read_text())
     m = result['methods']
     optimization = result.get('optimization', {})
     factor = optimization.get('base_position_control')
     limb = optimization.get('off_limb_control', 1.0)    # before 2026-12-17 21:00: the paper's
     net = m['network']['body'][-1]
-    return (f"{m['optimized_goal']['body'][-1] / net:.2f} | {net / m['zero_velocity']['body'][-1]:.2f} "
+    ratio = m['optimized_goal']['body'][-1] / net
+    return (f"{ratio:.2f} | {net / m['zero_velocity']['body'][-1]:.2f} "
             f"({result['n_windows']}" + ('' if factor is None else f', base {factor:g}')
-            + f', off-limb {limb:g})')
+            + f', off-limb {limb:g})'), ratio
 
 
 def summary(results_dir: Path) -> str:
@@ -231,14 +232,12 @@ def summary(results_dir: Path) -> str:
             net, zv, cv = (m[k]['body'] for k in ('network', 'zero_velocity', 'constant_velocity'))
             ratios.append(net[-1] / zv[-1])
             below = all(n < c for n, c in zip(net, cv))
+            cell, reached = _reaching_cell(path.with_suffix('.reaching.json'))
+            if reached is not None:
+                reaching.append(reached)
             lines.append(f'| {fold["style"]} | {fold["n_windows"]} | {net[-1] / zv[-1]:.3f} | '
                          f'{net[-1] / cv[-1]:.3f} | {"yes" if below else "no"} | '
-                         f'{net[0] / cv[0]:.2f} | '
-                         f'{_reaching_cell(path.with_suffix(".reaching.json"))} |')
-            reached = path.with_suffix('.reaching.json')
-            if reached.exists():
-                r = json.loads(reached.read_text())['methods']
-                reaching.append(r['optimized_goal']['body'][-1] / r['network']['body'][-1])
+                         f'{net[0] / cv[0]:.2f} | {cell} |')
         lines += ['', f'Mean network / zero velocity at 1 s over {len(ratios)} folds: '
                   f'**{sum(ratios) / len(ratios):.3f}**', '']
         if reaching:

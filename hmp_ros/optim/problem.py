@@ -198,7 +198,7 @@ class MotionProblem:
                 human.start_points, self.dtype, 'start key points').reshape(-1, 3)
             self._control_weights = config.control_channel_weights(
                 human.goal_index, human.base_travel,
-                goal_reach(human.goal, human.start_points))
+                goal_reach(self._human_goal, self._start_points))
         if robot is not None:
             if self.horizon is None:
                 raise ValueError('a robot-only problem is not supported: give the human task '
