@@ -212,8 +212,11 @@ def summary(results_dir: Path) -> str:
              "network's over zero velocity's, on the style's raise-onset windows "
              '(`--reaching`; their number, `base_position_control` and `off_limb_control` in brackets).', '']
     for config_dir in sorted(p for p in results_dir.iterdir() if p.is_dir()):
-        paths = sorted(p for p in config_dir.glob('*.json') if not p.name.endswith('.reaching.json'))
-        folds = [json.loads(p.read_text()) for p in paths]
+        found = sorted(p for p in config_dir.glob('*.json') if not p.name.endswith('.reaching.json'))
+        # Only fold results: other studies keep their JSON beside them (limb/).
+        kept = [(p, data) for p, data in ((p, json.loads(p.read_text())) for p in found)
+                if 'methods' in data and 'style' in data]
+        paths, folds = [p for p, _ in kept], [data for _, data in kept]
         if not folds:
             continue
         meta = folds[0].get('fold', {})

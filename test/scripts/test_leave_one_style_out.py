@@ -112,7 +112,11 @@ def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_
         (fold / f'{style}.reaching.json').write_text(json.dumps(
             {'n_windows': 64, 'optimization': optimisation,
              'methods': methods(1.0, 2.0, 1.5, goal)}))
+    # Another study's JSON in the results tree is not a fold.
+    (tmp_path / 'limb').mkdir()
+    (tmp_path / 'limb' / 'off_limb_grid.json').write_text(json.dumps({'weights': [1.0]}))
     text = loso.summary(tmp_path)
+    assert '## `limb`' not in text
     assert '| 0.80 | 0.50 (64, base 1, off-limb 1000) |' in text
     assert '| 0.60 | 0.50 (64, base 1, off-limb 1) |' in text     # before the setting existed
     assert 'goal-informed / network at 1 s over 2 folds: **0.700**' in text
