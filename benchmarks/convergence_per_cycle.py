@@ -12,7 +12,10 @@ split's reaching windows streamed at 30 Hz, warm-started, the goal the true
 wrist at the end of the horizon, the preparation phase after each cycle)
 with **no wall time** and a fixed number of solver iterations per cycle, so
 its ``cost_ratio`` and goal error are the same on any machine and under any
-load. Set-ups (``NAME:key=value,...`` of :class:`SolverConfig`, repeatable):
+load. Set-ups (``NAME:key=value,...`` of :class:`SolverConfig`, or of
+:class:`OptimizationConfig` for ``off_limb_control``, ``off_limb_states`` and
+``base_position_control``, which make another problem with its own L-BFGS
+references; repeatable):
 
 * ``carried``: the shipped solver (goal rows carried for up to
   ``carried_cycles`` cycles, one iteration, its secant steps);
@@ -43,7 +46,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.goal_cycles_side_by_side import cost_ratios, parse_setup  # noqa: E402
+from benchmarks.goal_cycles_side_by_side import TOP_LEVEL_KEYS, cost_ratios, parse_setup  # noqa: E402
 from benchmarks.timing import compare  # noqa: E402
 from hmp_ros import state as state_layout  # noqa: E402
 from hmp_ros.bench import cycles  # noqa: E402
@@ -107,18 +110,22 @@ def main(argv=None) -> int:
     predictor = MotionPredictor.from_checkpoint(args.model)
     clips = bench_data.reaching_clips(args.data, args.clips, predictor.rate)
     base = OptimizationConfig.default()
-    reference = cycles.reference_config(base)
     load_start = os.getloadavg()
     started = time.time()
     rows, known = {}, {}
     for name, overrides in setups:
-        config = base.with_solver(wall_time=None, **overrides)
+        # Keys of OptimizationConfig itself (off_limb_control, ...) make another
+        # problem: its own L-BFGS references.
+        top = {k: overrides.pop(k) for k in list(overrides) if k in TOP_LEVEL_KEYS}
+        problem_config = base.replace(**top)
+        config = problem_config.with_solver(wall_time=None, **overrides)
         run = cycles.goal_cycles(predictor, clips, config, args.clips * args.cycles, HORIZON,
                                  args.reference_every, progress=lambda m: print(f'  {m}', flush=True),
                                  label=name)
-        ratios = cost_ratios(predictor, [run], reference, known)
+        ratios = cost_ratios(predictor, [run], cycles.reference_config(problem_config),
+                             known.setdefault(tuple(sorted(top.items())), {}))
         rows[name] = {
-            'solver': dict(overrides),
+            'solver': dict(overrides), 'problem': top,
             'cycles': len(run.cycle_ms), 'problems': len(ratios),
             'cost_ratio': {'p50': float(np.median(ratios)), 'p75': float(np.percentile(ratios, 75)),
                            'p95': float(np.percentile(ratios, 95))},

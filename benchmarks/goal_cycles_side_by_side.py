@@ -45,7 +45,7 @@ from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
 from hmp_ros.resources import models_path  # noqa: E402
 
 # OptimizationConfig's own scalar keys that a --setup may override.
-TOP_LEVEL_KEYS = ('off_limb_control', 'base_position_control')
+TOP_LEVEL_KEYS = ('off_limb_control', 'base_position_control', 'off_limb_states')
 
 
 def cost_ratios(predictor, runs, reference, known: dict) -> list:

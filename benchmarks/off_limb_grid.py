@@ -1,17 +1,20 @@
 #!/usr/bin/env python3
-"""How ``off_limb_control`` is picked: goal-informed reaching on the LOSO folds.
+"""How ``off_limb_control`` and ``off_limb_states`` are picked: goal-informed
+reaching on the LOSO folds.
 
     .venv/bin/python benchmarks/off_limb_grid.py --folds runs/loso/pw30_8000 \\
-        --weights 1,100,1000,10000 --out docs/results/loso/limb
+        --weights 1,10,100,1000,10000 --states network --out docs/results/loso/limb/network_states
 
 Each leave-one-style-out fold's last checkpoint (trained without its style)
 runs the reaching experiment (:func:`hmp_ros.evaluation.experiments.reaching`,
 the prediction started from the history) on up to ``--windows`` raise-onset
-windows of its style's training-split clips, once per weight: c_c's weight on
-delta's channels off the goal wrist's limb, all else the shipped
-``config/optimization.yaml``. Reported per weight and fold: the goal-informed
+windows of its style's training-split clips, once per weight and states:
+c_c's weight on delta's channels off the goal wrist's limb, and where the
+states off the limb come from ('network': the network's own prediction,
+'optimised': the rollout with delta, the paper's), all else the shipped
+``config/optimization.yaml``. Reported per set-up and fold: the goal-informed
 body error at 1 s over the network's, and the wrist's distance to its goal at
-1 s. The rule the shipped weight was picked by: the lowest mean ratio over the
+1 s. The rule the shipped set-up was picked by: the lowest mean ratio over the
 folds. The test split is never read.
 """
 
@@ -33,12 +36,18 @@ from hmp_ros.evaluation.experiments import reaching  # noqa: E402
 from hmp_ros.model.history_start import start_named  # noqa: E402
 from hmp_ros.model.predictor import MotionPredictor  # noqa: E402
 from hmp_ros.model.training import last_checkpoint_path  # noqa: E402
-from hmp_ros.optim.config import OptimizationConfig  # noqa: E402
+from hmp_ros.optim.config import OFF_LIMB_STATES, OptimizationConfig  # noqa: E402
 
 
 def _shown(path: Path) -> str:
     path = path.resolve()
     return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
+def _key(weight: float, states: str) -> str:
+    """A set-up's key in the results: the weight alone for the paper's states (as
+    the first grid wrote them), else weight/states."""
+    return f'{weight:g}' if states == 'optimised' else f'{weight:g}/{states}'
 
 
 def main(argv=None) -> int:
@@ -47,6 +56,8 @@ def main(argv=None) -> int:
     parser.add_argument('--folds', type=Path, default=ROOT / 'runs/loso/pw30_8000',
                         help='directory of <style>.safetensors fold runs')
     parser.add_argument('--weights', default='1,100,1000,10000')
+    parser.add_argument('--states', default='optimised',
+                        help="off_limb_states values, comma-separated (optimised)")
     parser.add_argument('--windows', type=int, default=64, help='raise-onset windows a fold (64)')
     parser.add_argument('--style', action='append', default=[], help='only these folds')
     parser.add_argument('--out', type=Path, default=None)
@@ -54,6 +65,10 @@ def main(argv=None) -> int:
     weights = [float(w) for w in args.weights.split(',')]
     if any(w <= 0 for w in weights):
         parser.error('--weights must be positive')
+    states = args.states.split(',')
+    if any(s not in OFF_LIMB_STATES for s in states):
+        parser.error(f'--states must be among {OFF_LIMB_STATES}')
+    setups = [(w, s) for s in states for w in weights]
     torch.set_num_threads(1)
     styles = args.style or sorted({dataset.style_of(m.name)
                                    for m in dataset.load_motions([args.data], split='train',
@@ -70,27 +85,28 @@ def main(argv=None) -> int:
                                                     start=start_named('history'))
         predictor.use_delta_mode(shipped.delta_mode)
         results[style] = {}
-        for weight in weights:
+        for weight, where in setups:
             started = time.perf_counter()
-            report, _ = reaching(predictor, motions, shipped.replace(off_limb_control=weight),
+            report, _ = reaching(predictor, motions,
+                                 shipped.replace(off_limb_control=weight, off_limb_states=where),
                                  max_windows=args.windows)
             m = report['methods']
             ratio = m['optimized_goal']['body'][-1] / m['network']['body'][-1]
-            results[style][f'{weight:g}'] = {
+            results[style][_key(weight, where)] = {
                 'goal_over_network_1s': ratio, 'windows': report['n_windows'],
                 'wrist_to_goal_1s_m': m['optimized_goal']['wrist'][-1],
                 'network_wrist_1s_m': m['network']['wrist'][-1],
                 'body': {k: m[k]['body'] for k in ('zero_velocity', 'network', 'optimized_goal')},
                 'wall_s': time.perf_counter() - started}
-            print(f'[off-limb grid] {style} x {weight:g}: goal / network at 1 s {ratio:.3f}, '
+            print(f'[off-limb grid] {style} x {_key(weight, where)}: goal / network at 1 s {ratio:.3f}, '
                   f"wrist {m['optimized_goal']['wrist'][-1] * 100:.1f} cm from the goal",
                   file=sys.stderr, flush=True)
-    lines = ['| off_limb_control | ' + ' | '.join(styles) + ' | mean | folds at most 0.7 |',
-             '|---' * (len(styles) + 3) + '|']
-    for weight in weights:
-        key = f'{weight:g}'
+    lines = ['| off_limb_control | off_limb_states | ' + ' | '.join(styles)
+             + ' | mean | folds at most 0.7 |', '|---' * (len(styles) + 4) + '|']
+    for weight, where in setups:
+        key = _key(weight, where)
         ratios = [results[s][key]['goal_over_network_1s'] for s in styles]
-        lines.append(f'| {key} | ' + ' | '.join(f'{r:.3f}' for r in ratios)
+        lines.append(f'| {weight:g} | {where} | ' + ' | '.join(f'{r:.3f}' for r in ratios)
                      + f' | **{sum(ratios) / len(ratios):.3f}** | {sum(r <= 0.7 for r in ratios)} |')
     table = '\n'.join(lines)
     print(table)
@@ -98,11 +114,11 @@ def main(argv=None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / 'off_limb_grid.json').write_text(json.dumps(
             {'folds': _shown(args.folds), 'windows': args.windows, 'weights': weights,
-             'results': results}, indent=1))
+             'states': states, 'results': results}, indent=1))
         (args.out / 'README.md').write_text(
-            '# `off_limb_control` on the leave-one-style-out folds\n\n'
+            '# `off_limb_control` and `off_limb_states` on the leave-one-style-out folds\n\n'
             f'`benchmarks/off_limb_grid.py --folds {_shown(args.folds)} --weights {args.weights} '
-            f'--windows {args.windows}`: goal-informed / network body error at 1 s on each '
+            f'--states {args.states} --windows {args.windows}`: goal-informed / network body error at 1 s on each '
             "held-out style's raise-onset windows (the wrist goal at 1 s), the prediction "
             'started from the history, all else the shipped optimisation settings.\n\n'
             + table + '\n')

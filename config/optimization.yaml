@@ -187,6 +187,18 @@ moving_travel: 0.3
 within_reach: 0.5
 beyond_reach: 0.7
 
+# Under the same gates, where the states off the goal's limb come from:
+# 'network', the network's own prediction (delta = 0), blended by the gates'
+# share; 'optimised', the rollout with delta everywhere (the paper). Not in the
+# paper: the network reacts to the arm it is fed, and for a person standing
+# that reaction is mostly error (the pelvis and knees drift, the other hand
+# follows the raised one). The limb's states still come from the network with
+# delta as its input (hmp_ros/optim/off_limb.py). Picked on the
+# leave-one-style-out folds' reaching windows as off_limb_control was
+# (docs/results/loso/limb): mean goal-informed / network body error at 1 s
+# 0.727 with 'optimised', 0.686 with 'network'.
+off_limb_states: network
+
 # Steps the previous cycle's solution is shifted by to warm-start the next
 # (one prediction cycle per frame).
 warm_start_shift: 1

@@ -72,6 +72,13 @@ class BatchHumanProblem:
                    for i, t, r in zip(self.goal_index, travel, reach)]
         self._control_weights = None if all(w is None for w in weights) else torch.stack(
             [torch.ones(66, dtype=torch.float64) if w is None else w for w in weights])[:, None]
+        # (B, 1, 66) share of each state channel from the rollout with delta, the rest
+        # from the network's own prediction (off_limb_states), or None when all are 1.
+        masks = [config.off_limb_state_mask(int(i), t, r)
+                 for i, t, r in zip(self.goal_index, travel, reach)]
+        self._state_mask = None if all(m is None for m in masks) else torch.stack(
+            [torch.ones(66, dtype=torch.float64) if m is None else m for m in masks])[:, None]
+        self._reference: Optional[torch.Tensor] = None
         self.start_points = None if start_points is None else torch.as_tensor(
             np.asarray(start_points, dtype=np.float64), dtype=dtype)
         self.scenes = list(scenes) if scenes is not None else None
@@ -82,6 +89,12 @@ class BatchHumanProblem:
         """Per-window weighted costs (B,), states and key points."""
         w = self.config.weights
         states = self.rollout(delta).to(self.dtype)
+        if self._state_mask is not None:
+            if self._reference is None:
+                with torch.no_grad():
+                    self._reference = self.rollout(torch.zeros_like(delta)).to(self.dtype).detach()
+            mask = self._state_mask.to(self.dtype)
+            states = self._reference + mask * (states - self._reference)
         points = self.key_points_fn(states).to(self.dtype)
         rows = torch.arange(self.batch)
         final = points[rows, -1, self.goal_index][:, :self.goals.shape[1]]

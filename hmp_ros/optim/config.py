@@ -55,6 +55,10 @@ DELTA_CHANNELS = ('all', 'base_xy')
 COLD_START_MODES = ('auto', 'solve', 'defer')
 # How δ passes a network's velocity skip (hmp_ros.model.network).
 DELTA_MODES = ('acceleration', 'velocity')
+# Where the states off a hand goal's limb come from for a person standing
+# (OptimizationConfig.off_limb_state_mask): the network's own prediction, or
+# the rollout with delta everywhere (the paper).
+OFF_LIMB_STATES = ('network', 'optimised')
 
 
 @dataclass(frozen=True)
@@ -132,6 +136,28 @@ class OptimizationConfig:
     within_reach: float = 0.5              # m: goal's x-y distance from the base now up to
                                            # which off_limb_control applies in full
     beyond_reach: float = 0.7              # m: from which it does not apply (1)
+    off_limb_states: str = 'network'       # states off the limb under the same gates:
+                                           # 'network' (its own prediction) or 'optimised'
+                                           # (the paper: the rollout with delta); OFF_LIMB_STATES
+
+    def off_limb_share(self, base_travel: Optional[float],
+                       goal_reach: Optional[float]) -> float:
+        """How fully a hand goal is the limb's alone, in [0, 1]: 1 for a person
+        standing (``base_travel`` metres of x-y travel over the observed history at
+        most ``standing_travel``) with the goal ``goal_reach`` metres (x-y) from the
+        base now at most ``within_reach``; 0 from ``moving_travel`` or
+        ``beyond_reach`` on, or with either unknown (None); linear in between on
+        each, multiplied."""
+        if base_travel is None or goal_reach is None:
+            return 0.0
+        if not (math.isfinite(base_travel) and math.isfinite(goal_reach)):
+            return 0.0
+
+        def share(value: float, low: float, high: float) -> float:
+            return min(1.0, max(0.0, (float(value) - low) / (high - low)))
+
+        return (1.0 - share(base_travel, self.standing_travel, self.moving_travel)) \
+            * (1.0 - share(goal_reach, self.within_reach, self.beyond_reach))
 
     def off_limb_factor(self, base_travel: Optional[float],
                         goal_reach: Optional[float]) -> float:
@@ -141,17 +167,29 @@ class OptimizationConfig:
         reaches a goal within arm's length with the limb; a walking one, or a
         goal beyond reach, is carried by the whole body. Either unknown (None):
         1, the paper's plain ||delta||^2."""
-        if base_travel is None or goal_reach is None or self.off_limb_control == 1.0:
+        if self.off_limb_control == 1.0:
             return 1.0
-        if not (math.isfinite(base_travel) and math.isfinite(goal_reach)):
-            return 1.0
+        return float(self.off_limb_control ** self.off_limb_share(base_travel, goal_reach))
 
-        def share(value: float, low: float, high: float) -> float:
-            return min(1.0, max(0.0, (float(value) - low) / (high - low)))
-
-        limb = (1.0 - share(base_travel, self.standing_travel, self.moving_travel)) \
-            * (1.0 - share(goal_reach, self.within_reach, self.beyond_reach))
-        return float(self.off_limb_control ** limb)
+    def off_limb_state_mask(self, goal_index: Optional[int] = None,
+                            base_travel: Optional[float] = None,
+                            goal_reach: Optional[float] = None) -> Optional['torch.Tensor']:
+        """(66,) share of each state channel that comes from the rollout with delta;
+        the rest comes from the network's own prediction (delta = 0):
+        ``off_limb_states`` 'network' gives 1 on the goal key point's limb and
+        1 - :meth:`off_limb_share` elsewhere (the base included). None where every
+        share is 1: 'optimised', no goal, a goal on the pelvis, or a share of 0."""
+        if self.off_limb_states != 'network' or goal_index is None \
+                or goal_index == KEY_POINT_INDEX['pelvis']:
+            return None
+        share = self.off_limb_share(base_travel, goal_reach)
+        if share <= 0.0:
+            return None
+        import torch
+        mask = torch.full((66,), 1.0 - share, dtype=torch.float64)
+        for joint in limb_of(KEY_POINTS[goal_index]):
+            mask[rotation_slice(JOINT_NAMES.index(joint) + 1)] = 1.0
+        return mask
 
     def control_channel_weights(self, goal_index: Optional[int] = None,
                                 base_travel: Optional[float] = None,
@@ -320,6 +358,10 @@ def _check(cls, name, value, key):
     if name == 'delta_mode':
         if value not in DELTA_MODES:
             raise ConfigError(f'{key} must be one of {DELTA_MODES}, got {value!r}')
+        return value
+    if name == 'off_limb_states':
+        if value not in OFF_LIMB_STATES:
+            raise ConfigError(f'{key} must be one of {OFF_LIMB_STATES}, got {value!r}')
         return value
     if name == 'warm_start_shift':
         return _number(value, key, nonnegative=True, integer=True)

@@ -92,6 +92,7 @@ class HumanTask:
         if not 0 <= int(goal_index) < len(KEY_POINTS):
             raise ValueError(f'goal_index must be in 0..{len(KEY_POINTS) - 1}, got {goal_index}')
         self.rollout = rollout
+        self.network_rollout = rollout     # as given; ``rollout`` may blend it (use_state_mask)
         self.key_points_fn = key_points_fn
         self.horizon = int(horizon)
         self.goal = goal
@@ -110,6 +111,17 @@ class HumanTask:
         self.rollout_seconds: Optional[float] = None
         self.companion_deltas: Optional[torch.Tensor] = None
         self.companion_states: Optional[torch.Tensor] = None
+
+    def use_state_mask(self, mask: Optional[torch.Tensor]) -> None:
+        """From now on ``rollout`` takes the share ``1 - mask`` (66,) of each state
+        channel from the network's own prediction (:class:`.off_limb.OffLimbFromNetwork`);
+        None: the given rollout's states throughout. :class:`MotionProblem` sets
+        it from its config's gates (``off_limb_states``)."""
+        if mask is None:
+            self.rollout = self.network_rollout
+            return
+        from .off_limb import OffLimbFromNetwork
+        self.rollout = OffLimbFromNetwork(self.network_rollout, mask, self, self.batched)
 
     def batch_rollout(self, delta: torch.Tensor) -> torch.Tensor:
         """(B, T, 66) delta -> (B, T, 66) states: one batched call, or row by row."""
@@ -196,9 +208,13 @@ class MotionProblem:
                 raise ValueError('human goal must have 2 or 3 values')
             self._start_points = None if human.start_points is None else _tensor(
                 human.start_points, self.dtype, 'start key points').reshape(-1, 3)
+            reach = goal_reach(self._human_goal, self._start_points)
             self._control_weights = config.control_channel_weights(
-                human.goal_index, human.base_travel,
-                goal_reach(self._human_goal, self._start_points))
+                human.goal_index, human.base_travel, reach)
+            # The states off a hand goal's limb: the network's own for a person
+            # standing with the goal in reach (off_limb_states), before any rollout.
+            human.use_state_mask(None if self._human_goal is None else config.off_limb_state_mask(
+                human.goal_index, human.base_travel, reach))
         if robot is not None:
             if self.horizon is None:
                 raise ValueError('a robot-only problem is not supported: give the human task '

@@ -222,9 +222,11 @@ def test_a_carried_model_that_fails_keeps_the_warm_start_and_is_dropped(network,
     # No time for anything but the first trial: cycle 2 starts from cycle 1's goal
     # rows; made to point the wrong way, their step fails. The previous solution,
     # evaluated on the new frame, is published (not the network's prediction), and
-    # the next cycle linearises afresh.
-    online = OnlinePredictor(network, horizon=30, config=config(wall_time=1e-6, cold_start='solve'),
-                             optimise=True)
+    # the next cycle linearises afresh. With the paper's states off the limb: with
+    # the network's own there (the default), this tiny network's first cycle lands
+    # near enough to the goal that a wrong-way step can still win by shrinking delta.
+    online = OnlinePredictor(network, horizon=30, optimise=True, config=config(
+        wall_time=1e-6, cold_start='solve').replace(off_limb_states='optimised'))
     fill(online, motion, 40)
     plain = online.step()
     goal = plain.key_points[-1, RWRIST] + np.array([0.25, -0.15, 0.2])

@@ -101,7 +101,8 @@ def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_
 
     fold = tmp_path / 'pw30_8000_history'
     fold.mkdir()
-    for style, goal, limb in (('active', 0.8, 1000.0), ('normal', 0.6, None)):
+    for style, goal, limb in (('active', 0.8, 1000.0), ('normal', 0.6, None),
+                              ('elderly', 0.9, 100.0)):
         (fold / f'{style}.json').write_text(json.dumps(
             {'style': style, 'n_windows': 10, 'start': 'history',
              'fold': {'augment': 'all', 'steps': 8000, 'network': [3, 256]},
@@ -109,6 +110,8 @@ def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_
         optimisation = {'base_position_control': 1.0}
         if limb is not None:
             optimisation['off_limb_control'] = limb
+        if style == 'elderly':
+            optimisation['off_limb_states'] = 'network'
         (fold / f'{style}.reaching.json').write_text(json.dumps(
             {'n_windows': 64, 'optimization': optimisation,
              'methods': methods(1.0, 2.0, 1.5, goal)}))
@@ -118,5 +121,6 @@ def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_
     text = loso.summary(tmp_path)
     assert '## `limb`' not in text
     assert '| 0.80 | 0.50 (64, base 1, off-limb 1000) |' in text
+    assert '| 0.90 | 0.50 (64, base 1, off-limb 100 network) |' in text
     assert '| 0.60 | 0.50 (64, base 1, off-limb 1) |' in text     # before the setting existed
-    assert 'goal-informed / network at 1 s over 2 folds: **0.700**' in text
+    assert 'goal-informed / network at 1 s over 3 folds: **0.767**' in text

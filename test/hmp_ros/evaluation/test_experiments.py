@@ -108,15 +108,22 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     """With the shipped model on real raises (the person stands: the base moved
     less than standing_travel), the default c_c leaves delta off the goal's limb
     nearly untouched, the paper's plain ||delta||^2 does not; both still bring
-    the wrist toward the goal."""
+    the wrist toward the goal. By default the key points off the limb stay where
+    the network put them (off_limb_states 'network'); in the paper's rollout the
+    network's reaction moves them."""
     import torch
 
     from hmp_ros.evaluation.experiments import _network, _optimise
     from hmp_ros.model.predictor import MotionPredictor
     from hmp_ros.optim.config import OptimizationConfig
-    from hmp_ros.optim.problem import observed_base_travel
+    from hmp_ros.optim.problem import goal_reach, observed_base_travel
     from hmp_ros.resources import models_path
-    from hmp_ros.skeleton import JOINT_NAMES, limb_of, rotation_slice
+    from hmp_ros.skeleton import JOINT_NAMES, KEY_POINTS, limb_of, rotation_slice
+
+    def others(wrist):
+        # key points that no joint of the wrist's limb moves: not the wrist, not its elbow
+        side = wrist[0]
+        return [i for i, k in enumerate(KEY_POINTS) if k not in (wrist, side + 'Elbow')]
 
     raises = [c for c in test_split_clips if 'raise-up' in c.name]
     windows = reaching_windows(load_motions(raises, cache_dir=tmp_path, progress=False))
@@ -130,9 +137,18 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     network = _network(predictor, windows, 30)
     net_miss = [np.linalg.norm(w.points(s)[-1, i] - g)
                 for w, s, i, g in zip(windows, network, index, goals)]
-    share = {}
-    for name, config in (('limb', shipped), ('paper', shipped.replace(off_limb_control=1.0))):
+    share, moved = {}, {}
+    paper = shipped.replace(off_limb_control=1.0, off_limb_states='optimised')
+    for name, config in (('limb', shipped), ('paper', paper)):
         states, deltas, _ = _optimise(predictor, windows, 30, config, goals, index)
+        # Off the limb: the other arm, the pelvis and the legs (fully gated windows).
+        gated = [k for k, (w, g) in enumerate(zip(windows, goals))
+                 if shipped.off_limb_share(travel[k], goal_reach(g, w.last_points)) == 1.0]
+        assert len(gated) >= len(windows) // 2
+        moved[name] = max(
+            float(np.abs(windows[k].points(states[k])[-1][others(windows[k].wrist)]
+                         - windows[k].points(network[k])[-1][others(windows[k].wrist)]).max())
+            for k in gated)
         off = []
         for w, delta in zip(windows, deltas):
             on = torch.zeros(66, dtype=torch.bool)
@@ -145,3 +161,4 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
                 for w, s, i, g in zip(windows, states, index, goals)]
         assert np.mean(miss) < 0.5 * np.mean(net_miss), name
     assert share['limb'] < 0.05 < 0.5 < share['paper']
+    assert moved['limb'] < 1e-6 < 0.01 < moved['paper']

@@ -1,0 +1,102 @@
+"""A rollout whose states off a hand goal's limb stay the network's own.
+
+In the paper, delta is an input of the network, so a delta that bends the
+arm toward a hand goal also changes what the network predicts for the rest
+of the body: it reacts to the arm it is fed. On the held-out styles'
+reaching windows that reaction is mostly error. With delta on the limb
+alone (``off_limb_control``) the pelvis and knees of a person standing drift
+by several centimetres, and the other hand goes up or down with the raised
+one (README, "Reaching with the goal's limb"). The goal informs the limb,
+not the rest, so for a person standing with the goal in reach
+(:meth:`OptimizationConfig.off_limb_share`) the channels off the limb are
+taken from the network's own prediction (delta = 0):
+
+    states(delta) = reference + mask * (rollout(delta) - reference)
+
+``mask`` (66,) is :meth:`OptimizationConfig.off_limb_state_mask`: 1 on the
+limb's rotations, 1 - share elsewhere. The limb's own states still come from
+the network with delta as its input, as in the paper, and the goal key point
+is the forward kinematics of the blended states, so every cost and every
+solver sees one consistent prediction.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+
+from hmp_ros.skeleton import STATE_DIM
+
+
+class OffLimbFromNetwork:
+    """``rollout`` (T, 66) or, if ``batched``, (B, T, 66) delta -> states, with
+    the channels off ``mask`` blended toward the network's own prediction.
+
+    ``task``: the :class:`~.problem.HumanTask` whose ``reference_states``
+    (rollout(0)) are the reference; when it has none yet, the first call
+    computes them in the same batch (one zero row more) and stores them there.
+    """
+
+    def __init__(self, rollout, mask: torch.Tensor, task, batched: bool = False):
+        mask = torch.as_tensor(mask, dtype=torch.float64).reshape(-1)
+        if mask.numel() != STATE_DIM:
+            raise ValueError(f'mask must have {STATE_DIM} values, got {mask.numel()}')
+        if not bool(((mask >= 0) & (mask <= 1)).all()):
+            raise ValueError('mask values must be in [0, 1]')
+        self.network_rollout = rollout
+        self.mask = mask
+        self.task = task
+        self.batched = bool(batched)
+        if hasattr(rollout, 'rollout_with_companions'):
+            self.rollout_with_companions = self._with_companions
+
+    def _reference(self, like: torch.Tensor) -> Optional[torch.Tensor]:
+        known = self.task.reference_states
+        return None if known is None else known.to(device=like.device, dtype=like.dtype)
+
+    def _blend(self, raw: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        mask = self.mask.to(device=raw.device, dtype=raw.dtype)
+        return reference + mask * (raw - reference)
+
+    def _raw_with_reference(self, delta: torch.Tensor, run):
+        """``run(rows)`` on ``delta``'s rows, with a zero row more while the
+        reference is unknown: (states of ``delta``'s rows, reference)."""
+        rows = delta if delta.dim() == 3 else delta.unsqueeze(0)
+        reference = self._reference(rows)
+        if reference is None:
+            out = run(torch.cat((rows, torch.zeros_like(rows[:1]))))
+            states, rest = out if isinstance(out, tuple) else (out, None)
+            reference = states[-1].detach().clone()
+            self.task.reference_states = reference.clone()
+            states = states[:-1]
+        else:
+            out = run(rows)
+            states, rest = out if isinstance(out, tuple) else (out, None)
+        return states, reference.to(states.dtype), rest
+
+    def __call__(self, delta: torch.Tensor) -> torch.Tensor:
+        if delta.dim() == 3 and not self.batched:
+            raise ValueError('this rollout takes one (T, 66) delta at a time')
+        if delta.dim() not in (2, 3) or delta.shape[-1] != STATE_DIM:
+            raise ValueError(f'delta must be (T, {STATE_DIM}) or (B, T, {STATE_DIM}), '
+                             f'got {tuple(delta.shape)}')
+        if self.batched:
+            states, reference, _ = self._raw_with_reference(delta, self.network_rollout)
+            states = self._blend(states, reference)
+            return states if delta.dim() == 3 else states[0]
+        reference = self._reference(delta)
+        if reference is None:
+            with torch.no_grad():
+                reference = self.network_rollout(torch.zeros_like(delta)).detach().clone()
+            self.task.reference_states = reference.clone()
+        raw = self.network_rollout(delta)
+        return self._blend(raw, reference.to(raw.dtype))
+
+    def _with_companions(self, rows: torch.Tensor, companions: torch.Tensor):
+        """The inner rollout's ``rollout_with_companions``: ``rows`` blended, the
+        companion rows (other histories, e.g. frames still owed an answer) as
+        the network gives them."""
+        states, reference, rest = self._raw_with_reference(
+            rows, lambda r: self.network_rollout.rollout_with_companions(r, companions))
+        return self._blend(states, reference), rest
