@@ -159,45 +159,47 @@ delta_mode: acceleration
 # reaching). So the default stays the paper's; 1000 is for offline use.
 base_position_control: 1.0
 
+# For a hand goal of a person standing (the gates below), where the states off
+# the goal's limb come from: 'network', the network's own prediction
+# (delta = 0), blended by the gates' share; 'optimised', the rollout with delta
+# everywhere (the paper). Not in the paper: delta is an input of the network,
+# which reacts to the arm it is fed, and for a person standing that reaction is
+# mostly error (the pelvis and knees drift, the other hand follows the raised
+# one). With 'network' the goal informs the limb alone; the limb's states still
+# come from the network with delta as its input (hmp_ros/optim/off_limb.py).
+off_limb_states: network
+
 # c_c's weight on delta's channels off the goal key point's limb (for a wrist:
 # the elbow, shoulder and inner shoulder, hmp_ros.skeleton.limb_of), relative
-# to the limb's, for a person standing; never for a goal on the pelvis. Not in
-# the paper (1 = its plain ||delta||^2). With 1, the cheapest way to a hand goal
-# bends the torso and the base, which moves every other key point away from
-# where the person goes. Picked on the leave-one-style-out folds' reaching
-# windows (64 a fold, docs/results/loso/limb): goal-informed / network body
-# error at 1 s, mean of the six held-out styles, 1.15 with 1, 0.78 with 100,
-# 0.73 with 1000, 0.74 with 10000.
-off_limb_control: 1000.0
-# The limb alone only where it can do the reaching: a person standing (the
+# to the limb's, for a person standing; never for a goal on the pelvis. 1 is
+# the paper's plain ||delta||^2.
+# Both were picked on the leave-one-style-out folds' reaching windows (64 a
+# fold, docs/results/loso/limb): goal-informed / network body error at 1 s,
+# mean of the six held-out styles:
+#   off_limb_control      1      10     100    1000   10000
+#   states 'optimised'  1.150     -    0.779  0.727  0.741
+#   states 'network'    0.637  0.658  0.675  0.686  0.710
+# With 'optimised' the weight keeps the torso and base from carrying the hand
+# (with 1 that moved every other key point away from where the person goes);
+# with 'network' they cannot move the prediction off the limb anyway, and the
+# paper's term reaches the goal closest (wrist 0.5-2.9 cm from it, against
+# 2.5-11 cm with 1000).
+off_limb_control: 1.0
+# Both apply only where the limb can do the reaching: a person standing (the
 # base's x-y travel over the observed second at most standing_travel metres;
 # none from moving_travel) and a goal within arm's reach (its x-y distance from
-# the base now at most within_reach; none from beyond_reach), log-linearly in
-# between on each. A walking person, or one about to walk to a goal, carries it
-# with the whole body: on the training split's reaching windows the travel is
-# at most 0.04 m and the goal at most 0.50 m from the base, on its walking
-# windows (wrist 1 s ahead) 99 % travel at least 0.5 m and have the goal at
-# least 0.52 m away. Without these gates the goal probe's walks (each starting
-# from standing) missed the goal by a median 5.4 cm; gated 1.4 cm, 1.2 cm with
-# the paper's c_c in the same minutes. hmp bench's goal cycles (raise onsets,
-# all weighted) miss the goal by a median 3.7 cm against 0.9 cm with the
-# paper's (issue 8's target is 3 cm; README, "Real time").
+# the base now at most within_reach; none from beyond_reach), linearly in the
+# share between (off_limb_control ** share). A walking person, or one about to
+# walk to a goal, carries it with the whole body: on the training split's
+# reaching windows the travel is at most 0.04 m and the goal at most 0.50 m
+# from the base, on its walking windows (wrist 1 s ahead) 99 % travel at least
+# 0.5 m and have the goal at least 0.52 m away. Without these gates the goal
+# probe's walks (each starting from standing) missed the goal by a median
+# 5.4 cm with off_limb_control 1000.
 standing_travel: 0.1
 moving_travel: 0.3
 within_reach: 0.5
 beyond_reach: 0.7
-
-# Under the same gates, where the states off the goal's limb come from:
-# 'network', the network's own prediction (delta = 0), blended by the gates'
-# share; 'optimised', the rollout with delta everywhere (the paper). Not in the
-# paper: the network reacts to the arm it is fed, and for a person standing
-# that reaction is mostly error (the pelvis and knees drift, the other hand
-# follows the raised one). The limb's states still come from the network with
-# delta as its input (hmp_ros/optim/off_limb.py). Picked on the
-# leave-one-style-out folds' reaching windows as off_limb_control was
-# (docs/results/loso/limb): mean goal-informed / network body error at 1 s
-# 0.727 with 'optimised', 0.686 with 'network'.
-off_limb_states: network
 
 # Steps the previous cycle's solution is shifted by to warm-start the next
 # (one prediction cycle per frame).

@@ -125,7 +125,7 @@ class OptimizationConfig:
     base_position_control: float = 1.0     # c_c's weight on delta's base-position channels
                                            # for goals off the base, relative to the others
                                            # (1: the paper's ||delta||^2)
-    off_limb_control: float = 1000.0       # c_c's weight on delta's channels off the goal
+    off_limb_control: float = 1.0          # c_c's weight on delta's channels off the goal
                                            # key point's limb (skeleton.limb_of), relative
                                            # to the limb's, for a person standing (1: the
                                            # paper's ||delta||^2)

@@ -106,11 +106,11 @@ def test_optimising_experiments_need_a_model(tmp_path, test_split_clips, capsys)
 
 def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     """With the shipped model on real raises (the person stands: the base moved
-    less than standing_travel), the default c_c leaves delta off the goal's limb
-    nearly untouched, the paper's plain ||delta||^2 does not; both still bring
-    the wrist toward the goal. By default the key points off the limb stay where
-    the network put them (off_limb_states 'network'); in the paper's rollout the
-    network's reaction moves them."""
+    less than standing_travel): by default (off_limb_states 'network') the key
+    points off the goal's limb stay where the network put them; in the paper's
+    rollout the network's reaction moves them. With off_limb_control 1000 delta
+    off the limb is nearly untouched, with the paper's plain ||delta||^2 it is
+    not. Every set-up brings the wrist toward the goal."""
     import torch
 
     from hmp_ros.evaluation.experiments import _network, _optimise
@@ -139,7 +139,8 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
                 for w, s, i, g in zip(windows, network, index, goals)]
     share, moved = {}, {}
     paper = shipped.replace(off_limb_control=1.0, off_limb_states='optimised')
-    for name, config in (('limb', shipped), ('paper', paper)):
+    weighted = paper.replace(off_limb_control=1000.0)
+    for name, config in (('shipped', shipped), ('paper', paper), ('weighted', weighted)):
         states, deltas, _ = _optimise(predictor, windows, 30, config, goals, index)
         # Off the limb: the other arm, the pelvis and the legs (fully gated windows).
         gated = [k for k, (w, g) in enumerate(zip(windows, goals))
@@ -160,5 +161,5 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
         miss = [np.linalg.norm(w.points(s)[-1, i] - g)
                 for w, s, i, g in zip(windows, states, index, goals)]
         assert np.mean(miss) < 0.5 * np.mean(net_miss), name
-    assert share['limb'] < 0.05 < 0.5 < share['paper']
-    assert moved['limb'] < 1e-6 < 0.01 < moved['paper']
+    assert share['weighted'] < 0.05 < 0.5 < share['paper']
+    assert moved['shipped'] < 1e-6 < 0.01 < moved['paper']

@@ -72,7 +72,7 @@ def test_off_limb_weights_follow_the_observed_travel():
 
     from hmp_ros.skeleton import JOINT_NAMES, KEY_POINT_INDEX, rotation_slice
 
-    cfg = OptimizationConfig()            # off_limb_control 1000, travel 0.1 -> 0.3 m
+    cfg = OptimizationConfig().replace(off_limb_control=1000.0)   # travel 0.1 -> 0.3 m
     wrist = KEY_POINT_INDEX['rWrist']
     standing = cfg.control_channel_weights(wrist, base_travel=0.02, goal_reach=0.3)
     limb = torch.zeros(66, dtype=torch.bool)

@@ -191,7 +191,7 @@ def test_the_limb_weighting_needs_a_person_standing_and_a_goal_in_reach(standing
     """MotionProblem weights c_c off the wrist's limb only where the task says
     the person stands (base_travel) and the goal is within reach of the base now."""
     roll, _ = standing_gru
-    cfg = OptimizationConfig()
+    cfg = OptimizationConfig().replace(off_limb_control=1000.0)
     start = np.zeros((9, 3))
     start[KEY_POINT_INDEX['pelvis']] = [1.0, 2.0, 0.9]
 
