@@ -205,6 +205,10 @@ class _Track:
     # (warm_stamp, problem) of the newest solve, for prepare(): valid while
     # warm_stamp is the track's (its solution is the warm start's).
     prepared: Optional[Tuple[int, Any]] = None
+    # (66,) share of each state channel the newest solve took from its rollout with
+    # delta (HumanTask.state_mask; None: all): late answers carrying that delta
+    # blend alike, so they are the same prediction as the cycle's.
+    state_mask: Optional[torch.Tensor] = None
     # Histories replaced by resets since the current one was confirmed.
     set_aside: List[_History] = field(default_factory=list)
     # Chains of too-fast (stamp, state), each consistent in itself; the
@@ -747,7 +751,19 @@ class OnlinePredictor:
         count = len(ends)
         states = states[:, :self.horizon]
         network = states[count:2 * count] if states.shape[0] >= 2 * count else None
-        return self.batch_predictions(ends, states[:count], network, deltas, predict_time, now_ns)
+        future = states[:count]
+        if network is not None:
+            with self._lock:
+                masks = [None if d is None or self._tracks.get(person) is None
+                         else self._tracks[person].state_mask
+                         for (person, _), d in zip(ends, deltas)]
+            if any(m is not None for m in masks):
+                future = future.clone()
+                for i, mask in enumerate(masks):
+                    if mask is not None:
+                        m = mask.to(device=future.device, dtype=future.dtype)
+                        future[i] = network[i] + m * (future[i] - network[i])
+        return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
 
     def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
         ends, histories = self.histories_at(wanted)
@@ -1000,6 +1016,7 @@ class OnlinePredictor:
                           else points[:, goal_index, :dims].detach())
         track.warm_stamp = newest
         track.prepared = (newest, problem)
+        track.state_mask = None if problem.human is None else problem.human.state_mask
 
     def _deferred(self, track: _Track, rollout, task: HumanTask, problem: MotionProblem,
                   newest: int, goal, goal_index: int, companions: Optional[torch.Tensor]):

@@ -93,6 +93,7 @@ class HumanTask:
             raise ValueError(f'goal_index must be in 0..{len(KEY_POINTS) - 1}, got {goal_index}')
         self.rollout = rollout
         self.network_rollout = rollout     # as given; ``rollout`` may blend it (use_state_mask)
+        self.state_mask: Optional[torch.Tensor] = None
         self.key_points_fn = key_points_fn
         self.horizon = int(horizon)
         self.goal = goal
@@ -117,6 +118,7 @@ class HumanTask:
         channel from the network's own prediction (:class:`.off_limb.OffLimbFromNetwork`);
         None: the given rollout's states throughout. :class:`MotionProblem` sets
         it from its config's gates (``off_limb_states``)."""
+        self.state_mask = None if mask is None else torch.as_tensor(mask, dtype=torch.float64)
         if mask is None:
             self.rollout = self.network_rollout
             return

@@ -374,8 +374,10 @@ def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
     with torch.no_grad():
         alone = network.predict(history, 30, delta).double().numpy()
     plain_alone = network.predict(history, 30).double().numpy()
+    mask = online._tracks['default'].state_mask    # the solve's blend (off_limb_states)
+    blended = alone if mask is None else plain_alone + mask.numpy() * (alone - plain_alone)
     np.testing.assert_allclose(state_layout.urdf_to_expmap(late.states_urdf, time_axis=0),
-                               alone, atol=1e-5)
+                               blended, atol=1e-5)
     np.testing.assert_allclose(state_layout.urdf_to_expmap(late.network_states_urdf, time_axis=0),
                                plain_alone, atol=1e-5)
     assert np.abs(alone - plain_alone).max() > 1e-4     # the δ is not zero
@@ -410,8 +412,8 @@ def test_late_frames_ride_in_the_cycle_passes(network, motion, optimise):
     prediction, answers = b.step_with_late(None, late)
     assert [p.last_stamp_ns for p in answers] == late
     # float32 rounding of the larger batch, through a solve's iterations: 2e-3
-    # (the limb-weighted c_c of a person standing makes the step stiffer: 1.1e-3
-    # measured, 2e-5 with the paper's plain ||delta||^2; 1 mrad is 1 mm at 1 m)
+    # (1.1e-3 measured with off_limb_control 1000, 2e-5 with the paper's plain
+    # ||delta||^2 and states; 1 mrad is 1 mm at 1 m)
     np.testing.assert_allclose(prediction.states_urdf, alone.states_urdf, atol=2e-3)
     assert prediction.optimised == alone.optimised == optimise
     for got, want in zip(answers, expected):
@@ -424,6 +426,46 @@ def test_late_frames_ride_in_the_cycle_passes(network, motion, optimise):
         assert np.abs(answers[0].states_urdf - answers[0].network_states_urdf).max() > 1e-4
     # nothing owed: the same as step()
     assert b.step_with_late(None, [])[1] == []
+
+
+def test_late_answers_keep_the_networks_states_off_the_limb_as_the_cycle_does(network, motion):
+    """A standing person's hand goal (off_limb_states 'network'): the cycle's
+    prediction off the wrist's limb is the network's own, and so is every late
+    answer carrying that cycle's delta; with the paper's states both move."""
+    from hmp_ros.skeleton import JOINT_NAMES, limb_of, rotation_slice
+    from hmp_ros.state import urdf_to_expmap
+
+    on = np.zeros(66, dtype=bool)
+    for joint in limb_of('rWrist'):
+        on[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
+    still = np.repeat(motion[40:41], 80, axis=0)        # a person standing
+    moved = {}
+    for states in ('network', 'optimised'):
+        online = OnlinePredictor(network, horizon=30, optimise=True,
+                                 config=config().replace(off_limb_states=states))
+        fill(online, still, 40)
+        plain = online.step()
+        wrist, pelvis = plain.key_points[-1, RWRIST], plain.key_points[-1, KEY_POINT_INDEX['pelvis']]
+        goal = wrist + np.array([0.0, 0.0, 0.15])
+        goal[:2] += 0.5 * (pelvis[:2] - wrist[:2])       # well within reach: fully gated
+        online.set_goal(goal, 'rWrist')
+        cycle = online.step()
+        assert cycle.optimised
+        mask = online._tracks['default'].state_mask
+        assert (mask is None) == (states == 'optimised')
+        assert mask is None or float(mask.min()) == 0.0
+        fill(online, still, 3, start=40)
+        newest = online.last_stamp()
+        _, answers = online.step_with_late(None, [newest - 2 * round(FRAME_NS)])
+        assert answers[0].reason.startswith('the newest solve')
+        offs = []
+        for p in (cycle, answers[0]):
+            got = urdf_to_expmap(p.states_urdf, time_axis=0)
+            own = urdf_to_expmap(p.network_states_urdf, time_axis=0)
+            offs.append(float(np.abs(got[:, ~on] - own[:, ~on]).max()))
+            assert float(np.abs(got[:, on] - own[:, on]).max()) > 1e-4   # the limb moved
+        moved[states] = max(offs)
+    assert moved['network'] < 1e-5 < 1e-4 < moved['optimised']
 
 
 def test_late_frames_get_a_pass_of_their_own_when_the_solve_makes_none(network, motion):
