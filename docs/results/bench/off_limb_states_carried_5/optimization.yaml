@@ -1,0 +1,52 @@
+alpha: 20.0
+base_position_control: 1.0
+beyond_reach: 0.7
+delta_mode: acceleration
+human_robot:
+  alpha: 5.0
+  buffer: 0.15
+  form: margin
+  human_points: rigid
+  human_share: 0.0
+  planar: true
+moving_travel: 0.3
+off_limb_control: 1.0
+off_limb_states: network
+safety_distance: 0.2
+smoothness: free_end
+solver:
+  carried_cycles: 5
+  carried_probes: 3
+  carried_probes_min_budget: 0.04
+  cold_start: solve
+  damping: 0.001
+  delta_channels: all
+  delta_knots: 0
+  exact_min_budget: 0.045
+  history_size: 20
+  joint_rounds: 3
+  line_search: strong_wolfe
+  lr: 1.0
+  max_evaluations: null
+  max_iterations: 100
+  max_robot_step: 0.2
+  method: gauss_newton
+  secant_steps: 2
+  speculative_step: false
+  tolerance_change: 1.0e-09
+  tolerance_cost: 0.0001
+  tolerance_grad: 1.0e-07
+  wall_time: null
+standing_travel: 0.1
+warm_start_shift: 1
+weights:
+  control: 1000.0
+  goal: 1000.0
+  human_robot: 100000.0
+  obstacle: 1.0
+  robot_goal: 1000.0
+  robot_obstacle: 1.0
+  robot_smoothness: 1000.0
+  robot_speed: 10000000.0
+  robot_velocity: 1.0
+within_reach: 0.5
