@@ -758,11 +758,11 @@ class OnlinePredictor:
                          else self._tracks[person].state_mask
                          for (person, _), d in zip(ends, deltas)]
             if any(m is not None for m in masks):
+                from .optim.off_limb import blend_states
                 future = future.clone()
                 for i, mask in enumerate(masks):
                     if mask is not None:
-                        m = mask.to(device=future.device, dtype=future.dtype)
-                        future[i] = network[i] + m * (future[i] - network[i])
+                        future[i] = blend_states(future[i], network[i], mask)
         return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
 
     def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:

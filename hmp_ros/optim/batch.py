@@ -22,6 +22,7 @@ from hmp_ros.scene.primitives import Scene
 
 from . import costs
 from .config import OptimizationConfig
+from .off_limb import blend_states
 from .problem import goal_reach
 from .solver import Evaluation, solve
 
@@ -70,14 +71,11 @@ class BatchHumanProblem:
                                             np.asarray(start_points, dtype=np.float64))]
         weights = [config.control_channel_weights(int(i), t, r)
                    for i, t, r in zip(self.goal_index, travel, reach)]
-        self._control_weights = None if all(w is None for w in weights) else torch.stack(
-            [torch.ones(66, dtype=torch.float64) if w is None else w for w in weights])[:, None]
+        self._control_weights = _per_window(weights)
         # (B, 1, 66) share of each state channel from the rollout with delta, the rest
         # from the network's own prediction (off_limb_states), or None when all are 1.
-        masks = [config.off_limb_state_mask(int(i), t, r)
-                 for i, t, r in zip(self.goal_index, travel, reach)]
-        self._state_mask = None if all(m is None for m in masks) else torch.stack(
-            [torch.ones(66, dtype=torch.float64) if m is None else m for m in masks])[:, None]
+        self._state_mask = _per_window([config.off_limb_state_mask(int(i), t, r)
+                                        for i, t, r in zip(self.goal_index, travel, reach)])
         self._reference: Optional[torch.Tensor] = None
         self.start_points = None if start_points is None else torch.as_tensor(
             np.asarray(start_points, dtype=np.float64), dtype=dtype)
@@ -93,8 +91,7 @@ class BatchHumanProblem:
             if self._reference is None:
                 with torch.no_grad():
                     self._reference = self.rollout(torch.zeros_like(delta)).to(self.dtype).detach()
-            mask = self._state_mask.to(self.dtype)
-            states = self._reference + mask * (states - self._reference)
+            states = blend_states(states, self._reference, self._state_mask)
         points = self.key_points_fn(states).to(self.dtype)
         rows = torch.arange(self.batch)
         final = points[rows, -1, self.goal_index][:, :self.goals.shape[1]]
@@ -135,6 +132,14 @@ class BatchHumanProblem:
         delta = torch.where(keep[:, None, None], delta, zero)
         return BatchResult(states, points, delta, worse.numpy(), result.iterations,
                            result.evaluations, result.wall_time, result.status)
+
+
+def _per_window(rows: Sequence[Optional[torch.Tensor]]) -> Optional[torch.Tensor]:
+    """(B, 1, 66) of per-window (66,) rows (None: all ones), or None if every one is."""
+    if all(r is None for r in rows):
+        return None
+    return torch.stack([torch.ones(66, dtype=torch.float64) if r is None else r
+                        for r in rows])[:, None]
 
 
 def batch_key_points(offsets: np.ndarray) -> BatchKeyPoints:

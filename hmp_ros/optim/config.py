@@ -185,11 +185,7 @@ class OptimizationConfig:
         share = self.off_limb_share(base_travel, goal_reach)
         if share <= 0.0:
             return None
-        import torch
-        mask = torch.full((66,), 1.0 - share, dtype=torch.float64)
-        for joint in limb_of(KEY_POINTS[goal_index]):
-            mask[rotation_slice(JOINT_NAMES.index(joint) + 1)] = 1.0
-        return mask
+        return _limb_of_goal(goal_index, off_limb=1.0 - share)
 
     def control_channel_weights(self, goal_index: Optional[int] = None,
                                 base_travel: Optional[float] = None,
@@ -204,11 +200,7 @@ class OptimizationConfig:
         if goal_index == KEY_POINT_INDEX['pelvis'] \
                 or (self.base_position_control == 1.0 and off_limb == 1.0):
             return None
-        import torch
-        weights = torch.full((66,), float(off_limb), dtype=torch.float64)
-        if goal_index is not None:
-            for joint in limb_of(KEY_POINTS[goal_index]):
-                weights[rotation_slice(JOINT_NAMES.index(joint) + 1)] = 1.0
+        weights = _limb_of_goal(goal_index, off_limb=float(off_limb))
         weights[:3] *= self.base_position_control
         return weights
 
@@ -251,6 +243,18 @@ class OptimizationConfig:
 
     def with_solver(self, **solver) -> 'OptimizationConfig':
         return dataclasses.replace(self, solver=dataclasses.replace(self.solver, **solver))
+
+
+def _limb_of_goal(goal_index: Optional[int], off_limb: float) -> 'torch.Tensor':
+    """(66,) float64: 1 on the rotations of the goal key point's limb
+    (:func:`~hmp_ros.skeleton.limb_of`), ``off_limb`` elsewhere (everywhere for
+    no goal)."""
+    import torch
+    values = torch.full((66,), off_limb, dtype=torch.float64)
+    if goal_index is not None:
+        for joint in limb_of(KEY_POINTS[goal_index]):
+            values[rotation_slice(JOINT_NAMES.index(joint) + 1)] = 1.0
+    return values
 
 
 def _build(cls, data: Mapping[str, Any], where: str):

@@ -29,6 +29,13 @@ import torch
 from hmp_ros.skeleton import STATE_DIM
 
 
+def blend_states(states: torch.Tensor, reference: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``reference + mask * (states - reference)``: the share ``mask`` (66,), or
+    broadcastable, of each channel from ``states``, the rest from ``reference``."""
+    mask = torch.as_tensor(mask).to(device=states.device, dtype=states.dtype)
+    return reference + mask * (states - reference)
+
+
 class OffLimbFromNetwork:
     """``rollout`` (T, 66) or, if ``batched``, (B, T, 66) delta -> states, with
     the channels off ``mask`` blended toward the network's own prediction.
@@ -56,8 +63,7 @@ class OffLimbFromNetwork:
         return None if known is None else known.to(device=like.device, dtype=like.dtype)
 
     def _blend(self, raw: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
-        mask = self.mask.to(device=raw.device, dtype=raw.dtype)
-        return reference + mask * (raw - reference)
+        return blend_states(raw, reference, self.mask)
 
     def _raw_with_reference(self, delta: torch.Tensor, run):
         """``run(rows)`` on ``delta``'s rows, with a zero row more while the

@@ -93,7 +93,6 @@ class HumanTask:
             raise ValueError(f'goal_index must be in 0..{len(KEY_POINTS) - 1}, got {goal_index}')
         self.rollout = rollout
         self.network_rollout = rollout     # as given; ``rollout`` may blend it (use_state_mask)
-        self.state_mask: Optional[torch.Tensor] = None
         self.key_points_fn = key_points_fn
         self.horizon = int(horizon)
         self.goal = goal
@@ -118,12 +117,17 @@ class HumanTask:
         channel from the network's own prediction (:class:`.off_limb.OffLimbFromNetwork`);
         None: the given rollout's states throughout. :class:`MotionProblem` sets
         it from its config's gates (``off_limb_states``)."""
-        self.state_mask = None if mask is None else torch.as_tensor(mask, dtype=torch.float64)
         if mask is None:
             self.rollout = self.network_rollout
             return
         from .off_limb import OffLimbFromNetwork
         self.rollout = OffLimbFromNetwork(self.network_rollout, mask, self, self.batched)
+
+    @property
+    def state_mask(self) -> Optional[torch.Tensor]:
+        """(66,) the mask :meth:`use_state_mask` set, or None (no blending)."""
+        from .off_limb import OffLimbFromNetwork
+        return self.rollout.mask if isinstance(self.rollout, OffLimbFromNetwork) else None
 
     def batch_rollout(self, delta: torch.Tensor) -> torch.Tensor:
         """(B, T, 66) delta -> (B, T, 66) states: one batched call, or row by row."""
