@@ -21,7 +21,8 @@ With the shipped model and an explicit number of torch threads (default 1):
   :func:`hmp_ros.evaluation.closed_loop.run_closed_loop` on the shipped
   walking bags, with its own L-BFGS references;
 * **loaded**: the goal cycles again beside one competing CPU-bound process
-  that the benchmark starts (and stops) itself;
+  that the benchmark starts (and stops) itself, alternating with the
+  unloaded goal cycles clip by clip (:mod:`.load`);
 * **limit_fraction**: the decoder rollout's FLOP rate against this CPU's
   matrix-vector throughput for the same matrices (:mod:`.limits`);
 * **paper_size**: the predict and goal cycles of a randomly initialised
@@ -47,6 +48,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
+from .load import CompetingProcess  # noqa: F401  (part of this package's API)
 from .report import format_table, targets
 
 HORIZON = 30                 # frames predicted by a goal / predict cycle (the node's default)
@@ -131,35 +133,6 @@ def _git_state() -> Optional[Dict[str, Any]]:
             'modified': [line[3:] for line in status.stdout.splitlines() if line.strip()]}
 
 
-class CompetingProcess:
-    """One CPU-bound process (a Python busy loop) for the lifetime of a ``with`` block."""
-
-    CODE = 'while True: pass'
-
-    def __init__(self, settle_s: float = 0.3):
-        self.settle_s = settle_s
-        self.process: Optional[subprocess.Popen] = None
-
-    def __enter__(self) -> 'CompetingProcess':
-        self.process = subprocess.Popen([sys.executable, '-c', self.CODE],
-                                        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.DEVNULL)
-        time.sleep(self.settle_s)
-        if self.process.poll() is not None:
-            raise RuntimeError('the competing process exited at once')
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.kill()
-        if self.process is not None:
-            self.process.wait(timeout=10)
-
-    @property
-    def pid(self) -> Optional[int]:
-        return None if self.process is None else self.process.pid
-
-
 def _clips(settings: BenchSettings, rate: float):
     from . import data as bench_data
 
@@ -242,6 +215,7 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
     from ..resources import config_path
     from ..robot.model import RobotModel
     from . import cycles, limits
+    from .load import goal_cycles_beside_load
     from .report import cost_ratios, median, percentiles, ratio
 
     started = time.perf_counter()
@@ -263,15 +237,9 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
     for people in PEOPLE:
         predict[people] = cycles.predict_cycles(predictor, walk_clips, people, s.cycles,
                                                 s.person_offset, HORIZON, progress)
-    # -- goal cycles, then the same with a competing process
-    goal = cycles.goal_cycles(predictor, goal_clips, goal_config, s.cycles, HORIZON,
-                              s.reference_every, progress)
-    progress('loaded: starting one competing CPU-bound process')
-    with CompetingProcess() as competitor:
-        loaded = cycles.goal_cycles(predictor, goal_clips, goal_config, s.cycles, HORIZON, 0,
-                                    progress, label='loaded goal')
-        competitor_pid = competitor.pid
-    progress(f'loaded: competing process {competitor_pid} stopped')
+    # -- goal cycles, unloaded and beside a competing process, clip by clip
+    goal, loaded, competitors = goal_cycles_beside_load(
+        predictor, goal_clips, goal_config, s.cycles, HORIZON, s.reference_every, progress)
     # -- joint cycles
     joint = cycles.joint_cycles(predictor, joint_clips, base, robot, ROBOT_FRAME, JOINT_HORIZON,
                                 PLAN_RATE_HZ, s.joint_budget, s.joint_references,
@@ -380,7 +348,12 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
             'network_mismatch_max': max((r['network_mismatch'] for r in goal_refs), default=None),
         },
         'loaded_p95_ratio': ratio(loaded_pct['p95'], goal_pct['p95']),
-        'competing_pid': competitor_pid,
+        # One competing process per loaded clip; a CPU share near 1 means it ran
+        # through its clips (CPU seconds / the loaded clips' wall seconds).
+        'competing_processes': len(competitors),
+        'competing_pids': [c['pid'] for c in competitors],
+        'competing_cpu_s': sum(c['cpu_s'] for c in competitors),
+        'loaded_wall_s': sum(c['wall_s'] for c in competitors),
         'loaded_solve_ms': percentiles(loaded.solve_ms),
         'loaded_goal_error_m_median': median(loaded.goal_error),
         'joint_solve_ms': joint_solve,
@@ -401,7 +374,7 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
         'limit': limit,
         'wall_time_s': time.perf_counter() - started,
     }
-    report['notes'] = _notes(s, report, source, goal_clips, competitor_pid)
+    report['notes'] = _notes(s, report, source, goal_clips)
     report['targets'] = targets(report)
     return _clean(report)
 
@@ -411,7 +384,7 @@ def _count(items):
     return Counter(items)
 
 
-def _notes(s: BenchSettings, report, source, goal_clips, competitor_pid) -> List[str]:
+def _notes(s: BenchSettings, report, source, goal_clips) -> List[str]:
     d = report['details']
     c = d['counts']
     m = d['machine']
@@ -471,8 +444,10 @@ def _notes(s: BenchSettings, report, source, goal_clips, competitor_pid) -> List
         f"plan.predict_time over {c['joint_cycles']} plans; collisions = closed-loop "
         f"collision_frames summed",
         f"loaded: the goal cycles again ({c['loaded_cycles']}) with ONE competing CPU-bound "
-        f"process ({sys.executable} -c '{CompetingProcess.CODE}', pid {competitor_pid}) started "
-        f"and killed by the bench; it ran in loaded only",
+        f"process ({sys.executable} -c '{CompetingProcess.CODE}') started and killed by the "
+        f"bench for each loaded clip ({d['competing_processes']}, "
+        f"{_f(d['competing_cpu_s'])} CPU s over {_f(d['loaded_wall_s'])} s of loaded clips); loaded and unloaded alternate clip by clip "
+        f"(hmp_ros/bench/load.py), so the ratio compares the same minutes of the machine",
         f"limit_fraction: {lim['flops']['total'] / 1e6:.1f} MFLOP per {HORIZON}-step rollout "
         f"forward + backward ({lim['flops']['steps']} recurrent steps x "
         f"{lim['flops']['weights_per_step']} weights x 2 FLOP, forward and backward each; a "

@@ -16,6 +16,7 @@ not disturb them).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import Counter
@@ -141,11 +142,22 @@ class GoalRun:
     prepare_ms: List[float] = field(default_factory=list)
     compute_ms: List[float] = field(default_factory=list)
 
+    def extend(self, other: 'GoalRun') -> None:
+        """Append ``other``'s cycles, clips and problems (a run made clip by clip)."""
+        for f in dataclasses.fields(self):
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(mine, Counter):
+                mine.update(theirs)
+            elif isinstance(mine, list):
+                mine.extend(theirs)
+            else:
+                setattr(self, f.name, mine + theirs)
+
 
 def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: OptimizationConfig,
                 max_cycles: int, horizon: int = 30, reference_every: int = 0,
                 progress: Progress = _quiet, label: str = 'goal',
-                prepare: bool = True, stride: int = 1) -> GoalRun:
+                prepare: bool = True, stride: int = 1, first_count: int = 0) -> GoalRun:
     """Stream every clip into an ``OnlinePredictor(optimise=True)``; each cycle
     the goal is the true position of the clip's goal key point at frame
     t + horizon (the end of the predicted horizon), as a probe would send it.
@@ -157,12 +169,14 @@ def goal_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Optim
     predictor's preparation phase (:meth:`OnlinePredictor.prepare`), timed apart.
     ``stride`` n: a cycle on every n-th frame only (a node at rate / n Hz; every
     frame still enters the history), so each warm start is n frames old.
+    ``first_count``: the cycles already run before these clips (a run made clip
+    by clip keeps the same references as one over all of them).
     """
     if stride < 1:
         raise ValueError(f'stride must be at least 1, got {stride}')
     run = GoalRun()
     per_clip = max(1, math.ceil(max_cycles / max(1, len(clips))))
-    count = 0
+    count = first_count
     for n, clip in enumerate(clips):
         online = OnlinePredictor(predictor, human=clip.human, horizon=horizon, config=config,
                                  optimise=True, goal_key_point=clip.goal_key_point)

@@ -136,7 +136,7 @@ def test_quick_run_targets_and_notes(quick):
     for t in report['targets']:
         assert ('PASS' if t['passed'] else 'FAIL') in stdout
     notes = ' '.join(report['notes'])
-    assert 'ONE competing CPU-bound process' in notes and 'loaded only' in notes
+    assert 'ONE competing CPU-bound process' in notes and 'alternate clip by clip' in notes
     assert '--quick' in notes
     if report['details']['data'].startswith('shipped'):
         assert '1 s (30 frames) ahead' in notes
@@ -144,12 +144,39 @@ def test_quick_run_targets_and_notes(quick):
         assert 'reaching windows' in notes
 
 
-def test_competing_process_is_gone_after_the_run(quick):
+def test_competing_processes_ran_through_the_loaded_clips_and_are_gone(quick):
     _, report, _, _, _ = quick
-    pid = report['details']['competing_pid']
-    assert isinstance(pid, int)
-    with pytest.raises(ProcessLookupError):
-        os.kill(pid, 0)
+    d = report['details']
+    assert d['competing_processes'] == d['counts']['goal_clips'] == len(d['competing_pids'])
+    # Each busy loop had most of a core while its clip ran (2 cores, 1 torch thread).
+    assert d['competing_cpu_s'] > 0.5 * d['loaded_wall_s'] > 0
+    for pid in d['competing_pids']:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_loaded_cycles_alternate_with_the_unloaded_ones_on_the_same_problems(predictor):
+    """Clip by clip, unloaded and loaded: the unloaded run is the one a single
+    goal_cycles call over all clips gives (same cycles, same kept problems),
+    and without a wall-time budget the loaded run publishes the same goal
+    errors, so the load changes the times only."""
+    from hmp_ros.bench.load import goal_cycles_beside_load
+    clips = shipped_clips(2)
+    config = OptimizationConfig.default().with_solver(wall_time=None, max_iterations=1)
+    whole = bench_cycles.goal_cycles(predictor, clips, config, 6, reference_every=2)
+    unloaded, loaded, competitors = goal_cycles_beside_load(predictor, clips, config, 6, 30,
+                                                            reference_every=2, settle_s=0.2)
+    assert len(unloaded.cycle_ms) == len(loaded.cycle_ms) == len(whole.cycle_ms) == 6
+    assert unloaded.clips == loaded.clips == 2 and not loaded.problems
+    assert [(p.clip, p.frame) for p in unloaded.problems] == \
+        [(p.clip, p.frame) for p in whole.problems]
+    np.testing.assert_allclose(unloaded.goal_error, whole.goal_error, rtol=1e-9)
+    np.testing.assert_allclose(loaded.goal_error, unloaded.goal_error, rtol=1e-9)
+    assert len(competitors) == 2
+    for c in competitors:
+        assert c['cpu_s'] > 0 and c['wall_s'] > 0
+        with pytest.raises(ProcessLookupError):
+            os.kill(c['pid'], 0)
 
 
 def test_competing_process_burns_cpu_and_is_stopped():
