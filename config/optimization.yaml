@@ -96,6 +96,12 @@ solver:
   # iteration on the true optimum); a carried step that does not lower the
   # cost also linearises. 0 = every cycle linearises.
   carried_cycles: 10
+  # Gauss-Newton, online: how carried goal rows enter the next cycle. 'lag': the
+  # row block of step t is the old one with as many steps to the horizon's end
+  # (delta at step t reaches the end point through T - t steps, in either cycle);
+  # 'time': the old block of the step delta's step t now continues (shifted with
+  # delta). RESULTS_PLACEHOLDER
+  carried_rows_alignment: lag
   # Gauss-Newton, goal-only problems, online: take the carried step's trials from
   # where the previous solution's goal point is expected, in the same rollout that
   # evaluates the start point (one pass less a cycle). Off: the expectation is off

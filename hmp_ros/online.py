@@ -1076,7 +1076,8 @@ class OnlinePredictor:
             track.warm.shift = max(0, int(round((newest - track.warm_stamp) / self.frame_ns)))
             init = track.warm.initial(horizon)
         rows = None if init is None else \
-            track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles)
+            track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles,
+                                         alignment=self.config.solver.carried_rows_alignment)
         point = None if rows is None else track.warm.initial_goal_point()
         if init is None and self._defers_cold_start(problem):
             return self._deferred(track, rollout, task, problem, newest, goal, goal_index,

@@ -21,7 +21,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional
 
 import torch
 
-from .config import SolverConfig
+from .config import CARRIED_ROWS_ALIGNMENTS, SolverConfig
 
 Variables = Dict[str, torch.Tensor]
 
@@ -239,7 +239,7 @@ class WarmStart:
         self.shift = shift
         self._previous: Optional[Variables] = None
         # The goal rows (Gauss-Newton) the solution ended with: (m, T * C) over
-        # delta's steps, shifted as delta is by :meth:`initial_goal_rows`.
+        # delta's steps, carried into the next cycle by :meth:`initial_goal_rows`.
         self.goal_rows: Optional[torch.Tensor] = None
         self.goal_rows_age = 0   # cycles since the rows came from a linearisation
         self.goal_track: Optional[torch.Tensor] = None   # (T, dims) of the goal key point
@@ -282,11 +282,27 @@ class WarmStart:
         return self._previous is not None
 
     def initial_goal_rows(self, horizon: int, shift: Optional[int] = None,
-                          max_age: Optional[int] = None) -> Optional[torch.Tensor]:
-        """The goal rows for the shifted solution of :meth:`initial`: column block t
-        is the old block t + shift (the step it now seeds), the last block repeated
-        where the old horizon ends. None without rows, for another layout, or when
-        ``max_age`` cycles in a row have already been carried."""
+                          max_age: Optional[int] = None,
+                          alignment: str = 'lag') -> Optional[torch.Tensor]:
+        """The goal rows for the shifted solution of :meth:`initial`, or None without
+        rows, for another layout, when nothing of the old horizon is left, or when
+        ``max_age`` cycles in a row have already been carried.
+
+        ``alignment`` (``SolverConfig.carried_rows_alignment``):
+
+        * ``'lag'``: column block t is the old block with the same number of steps
+          to the horizon's end (block t when the horizon is unchanged). A row is
+          the goal point's sensitivity at the end of the horizon, and delta at
+          step t reaches it through the T - t steps between, so in a new cycle,
+          whose end is ``shift`` frames later, step t has the lag that step t had
+          before (measured: ``docs/results/bench/carried_rows_alignment/``);
+        * ``'time'``: block t is the old block t + shift, the one of the step it
+          now seeds, as delta is shifted; the last block repeated where the old
+          horizon ends.
+        """
+        if alignment not in CARRIED_ROWS_ALIGNMENTS:
+            raise ValueError(f'alignment must be one of {CARRIED_ROWS_ALIGNMENTS}, '
+                             f'got {alignment!r}')
         rows = self.goal_rows
         if rows is None or self._previous is None or 'delta' not in self._previous:
             return None
@@ -296,9 +312,13 @@ class WarmStart:
         if rows.dim() != 2 or rows.shape[1] != steps * channels:   # e.g. rows over knots
             return None
         shift = self.shift if shift is None else int(shift)
-        blocks = rows.reshape(rows.shape[0], steps, -1)[:, shift:shift + horizon]
-        if blocks.shape[1] == 0:
+        if shift >= steps:
             return None
+        blocks = rows.reshape(rows.shape[0], steps, -1)
+        if alignment == 'lag':
+            old = (torch.arange(horizon) - (horizon - steps)).clamp(0, steps - 1)
+            return blocks[:, old].reshape(rows.shape[0], -1).clone()
+        blocks = blocks[:, shift:shift + horizon]
         missing = horizon - blocks.shape[1]
         if missing > 0:
             blocks = torch.cat((blocks, blocks[:, -1:].expand(-1, missing, -1)), dim=1)

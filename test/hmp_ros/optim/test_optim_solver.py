@@ -129,18 +129,29 @@ def test_warm_start_shifts_and_pads():
         WarmStart(shift=-1)
 
 
-def test_warm_start_goal_rows_shift_with_delta():
+def test_warm_start_goal_rows_by_lag_or_shifted_with_delta():
     warm = WarmStart(shift=2)
     delta = torch.zeros(5, 2, dtype=torch.float64)
     rows = torch.arange(3 * 5 * 2, dtype=torch.float64).reshape(3, 10)
     assert warm.initial_goal_rows(4) is None
     warm.update({'delta': delta}, rows)
     blocks = rows.reshape(3, 5, 2)
-    out = warm.initial_goal_rows(4).reshape(3, 4, 2)
+    out = warm.initial_goal_rows(4, alignment='time').reshape(3, 4, 2)
     # block t seeds step t + 2 of the old solution; past the old end, the last block
     torch.testing.assert_close(out[:, :3], blocks[:, 2:])
     torch.testing.assert_close(out[:, 3], blocks[:, -1])
-    assert warm.initial_goal_rows(4, shift=9) is None     # nothing of the old horizon left
+    # by lag (the default): block t has as many steps to the end as old block t + 1
+    # (horizon 4 against 5), whatever the shift
+    lag = warm.initial_goal_rows(4).reshape(3, 4, 2)
+    torch.testing.assert_close(lag, blocks[:, 1:])
+    torch.testing.assert_close(warm.initial_goal_rows(5).reshape(3, 5, 2), blocks)
+    longer = warm.initial_goal_rows(7).reshape(3, 7, 2)   # lags beyond the old: its first block
+    torch.testing.assert_close(longer[:, 2:], blocks)
+    torch.testing.assert_close(longer[:, :2], blocks[:, :1].expand(-1, 2, -1))
+    with pytest.raises(ValueError, match='alignment'):
+        warm.initial_goal_rows(4, alignment='steps')
+    for alignment in ('lag', 'time'):                     # nothing of the old horizon left
+        assert warm.initial_goal_rows(4, shift=9, alignment=alignment) is None
     warm.update({'delta': delta}, rows[:, :6])            # rows over another layout (knots)
     assert warm.initial_goal_rows(4) is None
     warm.update({'delta': delta}, rows)
