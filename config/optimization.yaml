@@ -96,12 +96,15 @@ solver:
   # iteration on the true optimum); a carried step that does not lower the
   # cost also linearises. 0 = every cycle linearises.
   carried_cycles: 10
-  # Gauss-Newton, online: how carried goal rows enter the next cycle. 'lag': the
-  # row block of step t is the old one with as many steps to the horizon's end
-  # (delta at step t reaches the end point through T - t steps, in either cycle);
-  # 'time': the old block of the step delta's step t now continues (shifted with
-  # delta). RESULTS_PLACEHOLDER
-  carried_rows_alignment: lag
+  # Online: how the previous cycle's delta and goal rows seed the next (WarmStart).
+  # 'lag': delta's step t, and its block of the goal rows, from the old step with
+  # as many steps to the horizon's end: the goal at the end is reached through the
+  # steps between, in either cycle. 'time': from the old step t + shift, the
+  # same moment, shifted as a plan in time (the robot's trajectory always is).
+  # Side by side on the bench's 12 reaching clips at 30 Hz
+  # (docs/results/bench/warm_start_alignment): goal error median 23.2 -> 16.4 mm,
+  # cost_ratio 4.85 -> 3.81, the same cycle time.
+  warm_start_alignment: lag
   # Gauss-Newton, goal-only problems, online: take the carried step's trials from
   # where the previous solution's goal point is expected, in the same rollout that
   # evaluates the start point (one pass less a cycle). Off: the expectation is off

@@ -697,16 +697,18 @@ class OnlinePredictor:
         return self._predict_batch(ends, now_ns)
 
     def _late_delta(self, person: str, end: int, horizon: int) -> Optional[np.ndarray]:
-        """The last solved delta of ``person`` shifted to a later end stamp (None
-        without one): a frame answered late keeps the correction of the newest
-        solve instead of dropping back to the plain network."""
+        """The last solved delta of ``person`` carried to a later end stamp as the
+        next cycle's warm start is (``solver.warm_start_alignment``; None without
+        one): a frame answered late keeps the correction of the newest solve
+        instead of dropping back to the plain network."""
         with self._lock:
             track = self._tracks.get(person)
             if (not self.optimise or track is None or not track.warm.available
                     or track.warm_stamp is None or end < track.warm_stamp):
                 return None
             init = track.warm.initial(
-                horizon, shift=max(0, int(round((end - track.warm_stamp) / self.frame_ns))))
+                horizon, shift=max(0, int(round((end - track.warm_stamp) / self.frame_ns))),
+                alignment=self.config.solver.warm_start_alignment)
         return None if init is None or 'delta' not in init else \
             init['delta'].detach().cpu().double().numpy()
 
@@ -1074,10 +1076,10 @@ class OnlinePredictor:
         if track.warm.available and track.warm_stamp is not None:
             # Frames the history advanced since the cycle that produced the warm start.
             track.warm.shift = max(0, int(round((newest - track.warm_stamp) / self.frame_ns)))
-            init = track.warm.initial(horizon)
+            init = track.warm.initial(horizon, alignment=self.config.solver.warm_start_alignment)
         rows = None if init is None else \
             track.warm.initial_goal_rows(horizon, max_age=self.config.solver.carried_cycles,
-                                         alignment=self.config.solver.carried_rows_alignment)
+                                         alignment=self.config.solver.warm_start_alignment)
         point = None if rows is None else track.warm.initial_goal_point()
         if init is None and self._defers_cold_start(problem):
             return self._deferred(track, rollout, task, problem, newest, goal, goal_index,

@@ -315,8 +315,7 @@ class JointPlanner:
                 PERSON_BUDGET_SHARE * config.solver.wall_time
             human_problem = self._problem(cycle, config.with_solver(wall_time=share), robot=False)
             rows = None if init is None else self._warm.initial_goal_rows(
-                self.horizon, max_age=config.solver.carried_cycles,
-                alignment=config.solver.carried_rows_alignment)
+                self.horizon, max_age=config.solver.carried_cycles)
             human_result = human_problem.solve(
                 None if init is None else {'delta': init['delta']}, goal_rows=rows)
             kept = human_result.no_progress and init is not None and 'states' in human_result.aux

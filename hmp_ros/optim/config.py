@@ -53,7 +53,7 @@ SOLVER_METHODS = ('gauss_newton', 'lbfgs')
 HUMAN_POINTS = ('rigid', 'full')
 DELTA_CHANNELS = ('all', 'base_xy')
 COLD_START_MODES = ('auto', 'solve', 'defer')
-CARRIED_ROWS_ALIGNMENTS = ('lag', 'time')   # WarmStart.initial_goal_rows
+WARM_START_ALIGNMENTS = ('lag', 'time')     # WarmStart.initial / initial_goal_rows
 # How δ passes a network's velocity skip (hmp_ros.model.network).
 DELTA_MODES = ('acceleration', 'velocity')
 # Where the states off a hand goal's limb come from for a person standing
@@ -85,9 +85,10 @@ class SolverConfig:
     carried_cycles: int = 10                # goal-only problems, online: consecutive cycles that start
                                             # from the previous cycle's goal rows (no backward pass)
                                             # before one linearises again; 0 = off
-    carried_rows_alignment: str = 'lag'     # carried goal rows into the next cycle: 'lag' (same
-                                            # steps to the horizon's end) or 'time' (shifted
-                                            # with delta); see WarmStart.initial_goal_rows
+    warm_start_alignment: str = 'lag'       # online: how the previous cycle's delta and goal rows
+                                            # seed the next: 'lag' (step t from the old step with
+                                            # as many steps to the horizon's end) or 'time'
+                                            # (shifted by the frames since); see WarmStart
     speculative_step: bool = False          # goal-only problems, online: the carried step's trials
                                             # from the expected goal point, in the start point's
                                             # rollout (one pass less; less converged)
@@ -328,9 +329,9 @@ def _check(cls, name, value, key):
             if value not in DELTA_CHANNELS:
                 raise ConfigError(f'{key} must be one of {DELTA_CHANNELS}, got {value!r}')
             return value
-        if name == 'carried_rows_alignment':
-            if value not in CARRIED_ROWS_ALIGNMENTS:
-                raise ConfigError(f'{key} must be one of {CARRIED_ROWS_ALIGNMENTS}, got {value!r}')
+        if name == 'warm_start_alignment':
+            if value not in WARM_START_ALIGNMENTS:
+                raise ConfigError(f'{key} must be one of {WARM_START_ALIGNMENTS}, got {value!r}')
             return value
         if name == 'cold_start':
             if value not in COLD_START_MODES:

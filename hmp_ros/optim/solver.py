@@ -21,7 +21,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional
 
 import torch
 
-from .config import CARRIED_ROWS_ALIGNMENTS, SolverConfig
+from .config import WARM_START_ALIGNMENTS, SolverConfig
 
 Variables = Dict[str, torch.Tensor]
 
@@ -224,13 +224,31 @@ def solve(objective: Callable[[Variables], Any], init: Mapping[str, torch.Tensor
                        chosen.evaluation.aux)
 
 
+def _check_alignment(alignment: str) -> None:
+    if alignment not in WARM_START_ALIGNMENTS:
+        raise ValueError(f'alignment must be one of {WARM_START_ALIGNMENTS}, got {alignment!r}')
+
+
+def _same_lag(steps: int, horizon: int) -> torch.Tensor:
+    """For each step of a ``horizon``-step problem, the step of a ``steps``-step
+    one as many steps before its end (the first where there is none)."""
+    return (torch.arange(horizon) - (horizon - steps)).clamp(0, steps - 1)
+
+
 class WarmStart:
     """The previous cycle's solution, shifted to seed the next one.
 
-    After a cycle the world has moved ``shift`` steps on, so step t of the new
-    problem is step t + shift of the old solution. delta is padded with zeros
-    (no correction: the network's own prediction), the robot trajectory with
-    its last configuration (standing at the end of the plan).
+    After a cycle the world has moved ``shift`` steps on. With the alignment
+    ``'time'`` step t of the new problem is step t + shift of the old solution;
+    delta is padded with zeros (no correction: the network's own prediction),
+    the robot trajectory with its last configuration (standing at the end of
+    the plan). With ``'lag'`` delta's step t (and its goal rows' block t) is
+    the old step with as many steps to the horizon's end, whatever the shift:
+    a goal at the horizon's end is reached through the steps between, and the
+    network's sensitivity to a correction depends on how far it is from the
+    end more than on when it is (``SolverConfig.warm_start_alignment``,
+    measured in ``docs/results/bench/warm_start_alignment/``). The robot
+    trajectory, a plan in time, is shifted in time either way.
     """
 
     def __init__(self, shift: int = 1):
@@ -283,26 +301,18 @@ class WarmStart:
 
     def initial_goal_rows(self, horizon: int, shift: Optional[int] = None,
                           max_age: Optional[int] = None,
-                          alignment: str = 'lag') -> Optional[torch.Tensor]:
+                          alignment: str = 'time') -> Optional[torch.Tensor]:
         """The goal rows for the shifted solution of :meth:`initial`, or None without
         rows, for another layout, when nothing of the old horizon is left, or when
         ``max_age`` cycles in a row have already been carried.
 
-        ``alignment`` (``SolverConfig.carried_rows_alignment``):
-
-        * ``'lag'``: column block t is the old block with the same number of steps
-          to the horizon's end (block t when the horizon is unchanged). A row is
-          the goal point's sensitivity at the end of the horizon, and delta at
-          step t reaches it through the T - t steps between, so in a new cycle,
-          whose end is ``shift`` frames later, step t has the lag that step t had
-          before (measured: ``docs/results/bench/carried_rows_alignment/``);
-        * ``'time'``: block t is the old block t + shift, the one of the step it
-          now seeds, as delta is shifted; the last block repeated where the old
-          horizon ends.
+        ``alignment`` (see the class): ``'lag'``: column block t is the old block
+        with as many steps to the horizon's end (block t when the horizon is
+        unchanged; the first block where the new horizon reaches further back);
+        ``'time'``: block t is the old block t + shift, the one of the step it
+        now seeds, the last block repeated where the old horizon ends.
         """
-        if alignment not in CARRIED_ROWS_ALIGNMENTS:
-            raise ValueError(f'alignment must be one of {CARRIED_ROWS_ALIGNMENTS}, '
-                             f'got {alignment!r}')
+        _check_alignment(alignment)
         rows = self.goal_rows
         if rows is None or self._previous is None or 'delta' not in self._previous:
             return None
@@ -316,8 +326,7 @@ class WarmStart:
             return None
         blocks = rows.reshape(rows.shape[0], steps, -1)
         if alignment == 'lag':
-            old = (torch.arange(horizon) - (horizon - steps)).clamp(0, steps - 1)
-            return blocks[:, old].reshape(rows.shape[0], -1).clone()
+            return blocks[:, _same_lag(steps, horizon)].reshape(rows.shape[0], -1).clone()
         blocks = blocks[:, shift:shift + horizon]
         missing = horizon - blocks.shape[1]
         if missing > 0:
@@ -325,18 +334,25 @@ class WarmStart:
         return blocks.reshape(rows.shape[0], -1).clone()
 
     def initial(self, horizon: int, robot_state: Optional[torch.Tensor] = None,
-                shift: Optional[int] = None) -> Optional[Variables]:
+                shift: Optional[int] = None, alignment: str = 'time') -> Optional[Variables]:
         """Shifted previous solution for a problem of ``horizon`` steps, or None.
 
         ``robot_state`` (nq,), if given, pads x where the previous plan has no
         step left (when the shift exceeds its length). ``shift`` overrides
-        :attr:`shift` for this call.
+        :attr:`shift` for this call. ``alignment``: delta's, see the class.
         """
+        _check_alignment(alignment)
         if self._previous is None:
             return None
         shift = self.shift if shift is None else int(shift)
         out = {}
         for name, prev in self._previous.items():
+            if name == 'delta' and alignment == 'lag':
+                # A solution older than its horizon is stale: no correction, as with 'time'.
+                out[name] = prev[_same_lag(prev.shape[0], horizon)].clone() \
+                    if shift < prev.shape[0] else torch.zeros((horizon,) + tuple(prev.shape[1:]),
+                                                              dtype=prev.dtype)
+                continue
             rest = prev[shift:shift + horizon]
             missing = horizon - rest.shape[0]
             if missing > 0:

@@ -383,6 +383,36 @@ def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
     assert np.abs(alone - plain_alone).max() > 1e-4     # the δ is not zero
 
 
+@pytest.mark.parametrize('alignment', ['lag', 'time'])
+def test_late_and_next_cycles_take_the_solved_delta_by_the_configured_alignment(
+        network, motion, alignment):
+    """solver.warm_start_alignment: 'lag' keeps the solved delta at its steps to the
+    horizon's end (the same delta, same horizon); 'time' shifts it by the frames
+    since, zero-padded at the end."""
+    online = OnlinePredictor(network, horizon=30, config=config(warm_start_alignment=alignment),
+                             optimise=True)
+    fill(online, motion, 40)
+    plain = online.step()
+    online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.2, 0.0, 0.1]), 'rWrist')
+    solved = online.step()
+    assert solved.optimised
+    fill(online, motion, 2, start=40)
+    late_stamp = online.pending_stamps(solved.last_stamp_ns)[0]
+    shift = round((late_stamp - solved.last_stamp_ns) / FRAME_NS)
+    assert shift >= 1
+    track = online._tracks['default']
+    solution = track.warm._previous['delta'].double().numpy()
+    late = online._late_delta('default', late_stamp, 30)
+    expected = solution if alignment == 'lag' else \
+        np.concatenate((solution[shift:], np.zeros((shift, solution.shape[1]))))
+    np.testing.assert_allclose(late, expected)
+    assert np.abs(solution).max() > 1e-4
+    # the next cycle starts from the same
+    track.warm.shift = shift
+    start = track.warm.initial(30, alignment=alignment)['delta'].double().numpy()
+    np.testing.assert_allclose(start, expected)
+
+
 def _late_pair(network, motion, optimise):
     """Two predictors fed alike (one plain and one solved cycle when ``optimise``),
     three frames on; the two frames before the newest are owed."""

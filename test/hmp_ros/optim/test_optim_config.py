@@ -43,7 +43,7 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'human_robot': {'planar': 1}}, 'planar must be true or false'),
     ({'solver': {'max_iterations': 2.5}}, 'max_iterations must be an integer'),
     ({'solver': {'secant_steps': -1}}, 'secant_steps must not be negative'),
-    ({'solver': {'carried_rows_alignment': 'steps'}}, 'carried_rows_alignment must be one of'),
+    ({'solver': {'warm_start_alignment': 'steps'}}, 'warm_start_alignment must be one of'),
     ({'solver': {'secant_steps': 1.5}}, 'secant_steps must be an integer'),
     ({'solver': {'carried_cycles': -2}}, 'carried_cycles must not be negative'),
     ({'solver': {'speculative_step': 'yes'}}, 'speculative_step must be true or false'),

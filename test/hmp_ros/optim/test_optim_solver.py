@@ -129,6 +129,23 @@ def test_warm_start_shifts_and_pads():
         WarmStart(shift=-1)
 
 
+def test_warm_start_by_lag_keeps_delta_at_its_steps_to_the_end():
+    warm = WarmStart(shift=2)
+    delta = torch.arange(5 * 2, dtype=torch.float64).reshape(5, 2)
+    x = torch.arange(5 * 3, dtype=torch.float64).reshape(5, 3)
+    warm.update({'delta': delta, 'x': x})
+    out = warm.initial(5, alignment='lag')
+    torch.testing.assert_close(out['delta'], delta)                 # same horizon: as it was
+    torch.testing.assert_close(out['x'], torch.cat((x[2:], x[-1:].expand(2, 3))))   # x in time
+    torch.testing.assert_close(warm.initial(3, alignment='lag')['delta'], delta[2:])
+    longer = warm.initial(7, alignment='lag')['delta']              # reaching further back
+    torch.testing.assert_close(longer, torch.cat((delta[:1].expand(2, 2), delta)))
+    warm.shift = 5                                                  # older than its horizon
+    assert torch.equal(warm.initial(5, alignment='lag')['delta'], torch.zeros(5, 2, dtype=torch.float64))
+    with pytest.raises(ValueError, match='alignment'):
+        warm.initial(5, alignment='steps')
+
+
 def test_warm_start_goal_rows_by_lag_or_shifted_with_delta():
     warm = WarmStart(shift=2)
     delta = torch.zeros(5, 2, dtype=torch.float64)
@@ -136,16 +153,16 @@ def test_warm_start_goal_rows_by_lag_or_shifted_with_delta():
     assert warm.initial_goal_rows(4) is None
     warm.update({'delta': delta}, rows)
     blocks = rows.reshape(3, 5, 2)
-    out = warm.initial_goal_rows(4, alignment='time').reshape(3, 4, 2)
+    out = warm.initial_goal_rows(4).reshape(3, 4, 2)         # 'time', the class's default
     # block t seeds step t + 2 of the old solution; past the old end, the last block
     torch.testing.assert_close(out[:, :3], blocks[:, 2:])
     torch.testing.assert_close(out[:, 3], blocks[:, -1])
-    # by lag (the default): block t has as many steps to the end as old block t + 1
-    # (horizon 4 against 5), whatever the shift
-    lag = warm.initial_goal_rows(4).reshape(3, 4, 2)
+    # by lag: block t has as many steps to the end as old block t + 1 (horizon 4
+    # against 5), whatever the shift
+    lag = warm.initial_goal_rows(4, alignment='lag').reshape(3, 4, 2)
     torch.testing.assert_close(lag, blocks[:, 1:])
-    torch.testing.assert_close(warm.initial_goal_rows(5).reshape(3, 5, 2), blocks)
-    longer = warm.initial_goal_rows(7).reshape(3, 7, 2)   # lags beyond the old: its first block
+    torch.testing.assert_close(warm.initial_goal_rows(5, alignment='lag').reshape(3, 5, 2), blocks)
+    longer = warm.initial_goal_rows(7, alignment='lag').reshape(3, 7, 2)   # lags beyond: the first
     torch.testing.assert_close(longer[:, 2:], blocks)
     torch.testing.assert_close(longer[:, :2], blocks[:, :1].expand(-1, 2, -1))
     with pytest.raises(ValueError, match='alignment'):
