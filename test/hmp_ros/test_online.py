@@ -356,17 +356,23 @@ def test_the_config_sets_how_delta_passes_the_velocity_skip(network):
         network.use_delta_mode('jerk')
 
 
-def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
-    """A frame answered late carries the newest solve's δ (shifted) and the plain
-    network beside it; both come from one batched pass and equal separate ones."""
-    online = OnlinePredictor(network, horizon=30, config=config(), optimise=True)
+def _solved_then_late(network, motion, cfg):
+    """A predictor with one plain and one solved goal cycle, two frames fed after
+    it: (predictor, the solved prediction, the first stamp owed an answer)."""
+    online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
     fill(online, motion, 40)
     plain = online.step()
     online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.2, 0.0, 0.1]), 'rWrist')
     solved = online.step()
     assert solved.optimised
     fill(online, motion, 2, start=40)
-    late_stamp = online.pending_stamps(solved.last_stamp_ns)[0]
+    return online, solved, online.pending_stamps(solved.last_stamp_ns)[0]
+
+
+def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
+    """A frame answered late carries the newest solve's δ (shifted) and the plain
+    network beside it; both come from one batched pass and equal separate ones."""
+    online, solved, late_stamp = _solved_then_late(network, motion, config())
     (late,) = online.predict_many([late_stamp])
     assert late.reason.startswith('the newest solve')
     history = state_layout.urdf_to_expmap(online.history_at(late_stamp), time_axis=0)
@@ -389,15 +395,8 @@ def test_late_and_next_cycles_take_the_solved_delta_by_the_configured_alignment(
     """solver.warm_start_alignment: 'lag' keeps the solved delta at its steps to the
     horizon's end (the same delta, same horizon); 'time' shifts it by the frames
     since, zero-padded at the end."""
-    online = OnlinePredictor(network, horizon=30, config=config(warm_start_alignment=alignment),
-                             optimise=True)
-    fill(online, motion, 40)
-    plain = online.step()
-    online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.2, 0.0, 0.1]), 'rWrist')
-    solved = online.step()
-    assert solved.optimised
-    fill(online, motion, 2, start=40)
-    late_stamp = online.pending_stamps(solved.last_stamp_ns)[0]
+    online, solved, late_stamp = _solved_then_late(
+        network, motion, config(warm_start_alignment=alignment))
     shift = round((late_stamp - solved.last_stamp_ns) / FRAME_NS)
     assert shift >= 1
     track = online._tracks['default']
