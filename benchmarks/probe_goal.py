@@ -151,7 +151,7 @@ def main(argv=None) -> int:
           f'{fraction:.1%}; end-of-horizon wrist to goal: median {median_cm(errors)}, p95 '
           f'{np.percentile(errors, 95) * 100:.1f} cm ({len(errors)} predictions: '
           f'{int(solved.sum())} solved in their own cycle, median {median_cm(errors[solved])}; '
-          f'{int((~solved).sum())} answered late with the newest delta shifted, median '
+          f'{int((~solved).sum())} answered late with the newest delta carried on, median '
           f'{median_cm(errors[~solved])})')
     return 0
 

@@ -15,10 +15,12 @@ it keeps a ring buffer of the latest observed URDF states with their stamps
 3. optionally bends the prediction (the seed's delta optimisation,
    :mod:`hmp_ros.optim`) toward a goal of one key point at the last step
    and/or away from the obstacles of a :class:`~hmp_ros.scene.primitives.Scene`.
-   The solve is warm-started from the previous cycle's delta shifted by the
-   number of model frames the history advanced since then (one frame when
-   cycles run at the model rate; the previous delta's step t + shift is the
-   new step t), under the iteration and wall-time budgets of the
+   The solve is warm-started from the previous cycle's delta: with
+   ``solver.warm_start_alignment: lag`` (the default) its step t is the old
+   step with as many steps to the horizon's end; with ``time`` it is the old
+   step t + shift, shift being the model frames the history advanced since
+   (one when cycles run at the model rate). This runs under the iteration
+   and wall-time budgets of the
    :class:`~hmp_ros.optim.config.OptimizationConfig`. When the solver's guard
    falls back, the unoptimised prediction is kept and reported
    (``fell_back``), and the warm start is dropped.
@@ -155,7 +157,7 @@ class Prediction:
     rate: float                    # Hz of the frames
     age: float = 0.0               # s from the newest observed state to ``now_ns``
     warm_started: bool = False
-    warm_shift: int = 0            # frames the previous delta was shifted by (if warm_started)
+    warm_shift: int = 0            # frames the history advanced since the warm start's cycle
     solver: Optional[Dict[str, Any]] = None   # SolveResult.summary() when a solve ran
     reason: str = ''               # why it is not optimised (or why the solve fell back)
     network_states_urdf: Optional[np.ndarray] = None   # (T, 66): the network's own prediction
@@ -800,7 +802,7 @@ class OnlinePredictor:
         for i, (person, end) in enumerate(ends):
             age = 0.0 if now_ns is None else (int(now_ns) - end) / NS_PER_S
             reason = 'network (batched)' if deltas[i] is None else \
-                'the newest solve\'s delta, shifted (batched, not re-solved)'
+                'the newest solve\'s delta, carried on (batched, not re-solved)'
             goal_error = None
             goal = self.goal(person)
             if goal is not None and deltas[i] is not None:
