@@ -177,6 +177,12 @@ base_position_control: 1.0
 # one). With 'network' the goal informs the limb alone; the limb's states still
 # come from the network with delta as its input (hmp_ros/optim/off_limb.py).
 off_limb_states: network
+# With off_limb_states 'network', under the same gates: the base and the legs
+# from the network's prediction ('network'), or 'held' where its first frame
+# puts them for the whole horizon. A hand goal within reach needs no step, and
+# for people it never saw the network's legs are the largest error left on the
+# held-out styles' raises (docs/results/loso/limb/lower_body_held).
+standing_lower_body: network
 
 # c_c's weight on delta's channels off the goal key point's limb (for a wrist:
 # the elbow, shoulder and inner shoulder, hmp_ros.skeleton.limb_of), relative

@@ -211,6 +211,7 @@ class _Track:
     # delta (HumanTask.state_mask; None: all): late answers carrying that delta
     # blend alike, so they are the same prediction as the cycle's.
     state_mask: Optional[torch.Tensor] = None
+    state_hold: Optional[torch.Tensor] = None     # HumanTask.state_hold, blended likewise
     # Histories replaced by resets since the current one was confirmed.
     set_aside: List[_History] = field(default_factory=list)
     # Chains of too-fast (stamp, state), each consistent in itself; the
@@ -758,15 +759,15 @@ class OnlinePredictor:
         future = states[:count]
         if network is not None:
             with self._lock:
-                masks = [None if d is None or self._tracks.get(person) is None
-                         else self._tracks[person].state_mask
-                         for (person, _), d in zip(ends, deltas)]
-            if any(m is not None for m in masks):
+                blends = [(None, None) if d is None or self._tracks.get(person) is None
+                          else (self._tracks[person].state_mask, self._tracks[person].state_hold)
+                          for (person, _), d in zip(ends, deltas)]
+            if any(mask is not None for mask, _ in blends):
                 from .optim.off_limb import blend_states
                 future = future.clone()
-                for i, mask in enumerate(masks):
+                for i, (mask, hold) in enumerate(blends):
                     if mask is not None:
-                        future[i] = blend_states(future[i], network[i], mask)
+                        future[i] = blend_states(future[i], network[i], mask, hold)
         return self.batch_predictions(ends, future, network, deltas, predict_time, now_ns)
 
     def _predict_batch(self, wanted, now_ns: Optional[int]) -> List[Prediction]:
@@ -1021,6 +1022,7 @@ class OnlinePredictor:
         track.warm_stamp = newest
         track.prepared = (newest, problem)
         track.state_mask = None if problem.human is None else problem.human.state_mask
+        track.state_hold = None if problem.human is None else problem.human.state_hold
 
     def _deferred(self, track: _Track, rollout, task: HumanTask, problem: MotionProblem,
                   newest: int, goal, goal_index: int, companions: Optional[torch.Tensor]):

@@ -76,6 +76,10 @@ class BatchHumanProblem:
         # from the network's own prediction (off_limb_states), or None when all are 1.
         self._state_mask = _per_window([config.off_limb_state_mask(int(i), t, r)
                                         for i, t, r in zip(self.goal_index, travel, reach)])
+        # (B, 1, 66) share of those channels held at the network's first frame
+        # (standing_lower_body), or None.
+        self._state_hold = _per_window([config.lower_body_hold(int(i), t, r)
+                                        for i, t, r in zip(self.goal_index, travel, reach)], 0.0)
         self._reference: Optional[torch.Tensor] = None
         self.start_points = None if start_points is None else torch.as_tensor(
             np.asarray(start_points, dtype=np.float64), dtype=dtype)
@@ -91,7 +95,7 @@ class BatchHumanProblem:
             if self._reference is None:
                 with torch.no_grad():
                     self._reference = self.rollout(torch.zeros_like(delta)).to(self.dtype).detach()
-            states = blend_states(states, self._reference, self._state_mask)
+            states = blend_states(states, self._reference, self._state_mask, self._state_hold)
         points = self.key_points_fn(states).to(self.dtype)
         rows = torch.arange(self.batch)
         final = points[rows, -1, self.goal_index][:, :self.goals.shape[1]]
@@ -134,11 +138,11 @@ class BatchHumanProblem:
                            result.evaluations, result.wall_time, result.status)
 
 
-def _per_window(rows: Sequence[Optional[torch.Tensor]]) -> Optional[torch.Tensor]:
-    """(B, 1, 66) of per-window (66,) rows (None: all ones), or None if every one is."""
+def _per_window(rows: Sequence[Optional[torch.Tensor]], fill: float = 1.0) -> Optional[torch.Tensor]:
+    """(B, 1, 66) of per-window (66,) rows (None: all ``fill``), or None if every one is."""
     if all(r is None for r in rows):
         return None
-    return torch.stack([torch.ones(66, dtype=torch.float64) if r is None else r
+    return torch.stack([torch.full((66,), fill, dtype=torch.float64) if r is None else r
                         for r in rows])[:, None]
 
 

@@ -60,6 +60,9 @@ DELTA_MODES = ('acceleration', 'velocity')
 # (OptimizationConfig.off_limb_state_mask): the network's own prediction, or
 # the rollout with delta everywhere (the paper).
 OFF_LIMB_STATES = ('network', 'optimised')
+STANDING_LOWER_BODY = ('network', 'held')
+# The channels 'held' keeps still: the base (translation and rotation) and the legs.
+LOWER_BODY_JOINTS = ('lHip', 'lKnee', 'lAnkle', 'lToe', 'rHip', 'rKnee', 'rAnkle', 'rToe')
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,11 @@ class OptimizationConfig:
     off_limb_states: str = 'network'       # states off the limb under the same gates:
                                            # 'network' (its own prediction) or 'optimised'
                                            # (the paper: the rollout with delta); OFF_LIMB_STATES
+    standing_lower_body: str = 'network'   # with off_limb_states 'network', under the same
+                                           # gates: the base and legs from the network's
+                                           # prediction ('network') or 'held' where its first
+                                           # frame puts them (a hand goal in reach needs no
+                                           # step); STANDING_LOWER_BODY
 
     def off_limb_share(self, base_travel: Optional[float],
                        goal_reach: Optional[float]) -> float:
@@ -191,6 +199,25 @@ class OptimizationConfig:
         if share <= 0.0:
             return None
         return _limb_of_goal(goal_index, off_limb=1.0 - share)
+
+    def lower_body_hold(self, goal_index: Optional[int] = None,
+                        base_travel: Optional[float] = None,
+                        goal_reach: Optional[float] = None) -> Optional['torch.Tensor']:
+        """(66,) share of each state channel held at the network's first predicted
+        frame instead of following its prediction (:func:`~.off_limb.blend_states`):
+        :meth:`off_limb_share` on the base and the legs with ``standing_lower_body``
+        'held', 0 elsewhere. None where nothing is held: 'network', states not
+        from the network (:meth:`off_limb_state_mask` None), or a share of 0."""
+        if self.standing_lower_body != 'held' \
+                or self.off_limb_state_mask(goal_index, base_travel, goal_reach) is None:
+            return None
+        import torch
+        share = self.off_limb_share(base_travel, goal_reach)
+        hold = torch.zeros(66, dtype=torch.float64)
+        hold[:6] = share
+        for joint in LOWER_BODY_JOINTS:
+            hold[rotation_slice(JOINT_NAMES.index(joint) + 1)] = share
+        return hold
 
     def control_channel_weights(self, goal_index: Optional[int] = None,
                                 base_travel: Optional[float] = None,
@@ -375,6 +402,10 @@ def _check(cls, name, value, key):
     if name == 'off_limb_states':
         if value not in OFF_LIMB_STATES:
             raise ConfigError(f'{key} must be one of {OFF_LIMB_STATES}, got {value!r}')
+        return value
+    if name == 'standing_lower_body':
+        if value not in STANDING_LOWER_BODY:
+            raise ConfigError(f'{key} must be one of {STANDING_LOWER_BODY}, got {value!r}')
         return value
     if name == 'warm_start_shift':
         return _number(value, key, nonnegative=True, integer=True)

@@ -29,11 +29,28 @@ import torch
 from hmp_ros.skeleton import STATE_DIM
 
 
-def blend_states(states: torch.Tensor, reference: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """``reference + mask * (states - reference)``: the share ``mask`` (66,), or
-    broadcastable, of each channel from ``states``, the rest from ``reference``."""
+def blend_states(states: torch.Tensor, reference: torch.Tensor, mask: torch.Tensor,
+                 hold: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """``anchor + mask * (states - anchor)``: the share ``mask`` (66,), or
+    broadcastable, of each channel from ``states``, the rest from the anchor.
+    The anchor is ``reference`` (T, 66) or (B, T, 66), with the share ``hold``
+    of each channel (``OptimizationConfig.lower_body_hold``, None: none) held
+    at reference's first frame for the whole horizon."""
     mask = torch.as_tensor(mask).to(device=states.device, dtype=states.dtype)
-    return reference + mask * (states - reference)
+    anchor = reference
+    if hold is not None:
+        hold = torch.as_tensor(hold).to(device=states.device, dtype=states.dtype)
+        anchor = reference + hold * (reference[..., :1, :] - reference)
+    return anchor + mask * (states - anchor)
+
+
+def _share(values, name: str) -> torch.Tensor:
+    values = torch.as_tensor(values, dtype=torch.float64).reshape(-1)
+    if values.numel() != STATE_DIM:
+        raise ValueError(f'{name} must have {STATE_DIM} values, got {values.numel()}')
+    if not bool(((values >= 0) & (values <= 1)).all()):
+        raise ValueError(f'{name} values must be in [0, 1]')
+    return values
 
 
 class OffLimbFromNetwork:
@@ -45,14 +62,11 @@ class OffLimbFromNetwork:
     computes them in the same batch (one zero row more) and stores them there.
     """
 
-    def __init__(self, rollout, mask: torch.Tensor, task, batched: bool = False):
-        mask = torch.as_tensor(mask, dtype=torch.float64).reshape(-1)
-        if mask.numel() != STATE_DIM:
-            raise ValueError(f'mask must have {STATE_DIM} values, got {mask.numel()}')
-        if not bool(((mask >= 0) & (mask <= 1)).all()):
-            raise ValueError('mask values must be in [0, 1]')
+    def __init__(self, rollout, mask: torch.Tensor, task, batched: bool = False,
+                 hold: Optional[torch.Tensor] = None):
+        self.mask = _share(mask, 'mask')
+        self.hold = None if hold is None else _share(hold, 'hold')
         self.network_rollout = rollout
-        self.mask = mask
         self.task = task
         self.batched = bool(batched)
         if hasattr(rollout, 'rollout_with_companions'):
@@ -63,7 +77,7 @@ class OffLimbFromNetwork:
         return None if known is None else known.to(device=like.device, dtype=like.dtype)
 
     def _blend(self, raw: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
-        return blend_states(raw, reference, self.mask)
+        return blend_states(raw, reference, self.mask, self.hold)
 
     def _raw_with_reference(self, delta: torch.Tensor, run):
         """``run(rows)`` on ``delta``'s rows, with a zero row more while the

@@ -112,22 +112,30 @@ class HumanTask:
         self.companion_deltas: Optional[torch.Tensor] = None
         self.companion_states: Optional[torch.Tensor] = None
 
-    def use_state_mask(self, mask: Optional[torch.Tensor]) -> None:
+    def use_state_mask(self, mask: Optional[torch.Tensor],
+                       hold: Optional[torch.Tensor] = None) -> None:
         """From now on ``rollout`` takes the share ``1 - mask`` (66,) of each state
-        channel from the network's own prediction (:class:`.off_limb.OffLimbFromNetwork`);
-        None: the given rollout's states throughout. :class:`MotionProblem` sets
-        it from its config's gates (``off_limb_states``)."""
+        channel from the network's own prediction, with the share ``hold`` of it
+        held at its first frame (:class:`.off_limb.OffLimbFromNetwork`); None: the
+        given rollout's states throughout. :class:`MotionProblem` sets both from
+        its config's gates (``off_limb_states``, ``standing_lower_body``)."""
         if mask is None:
             self.rollout = self.network_rollout
             return
         from .off_limb import OffLimbFromNetwork
-        self.rollout = OffLimbFromNetwork(self.network_rollout, mask, self, self.batched)
+        self.rollout = OffLimbFromNetwork(self.network_rollout, mask, self, self.batched, hold)
 
     @property
     def state_mask(self) -> Optional[torch.Tensor]:
         """(66,) the mask :meth:`use_state_mask` set, or None (no blending)."""
         from .off_limb import OffLimbFromNetwork
         return self.rollout.mask if isinstance(self.rollout, OffLimbFromNetwork) else None
+
+    @property
+    def state_hold(self) -> Optional[torch.Tensor]:
+        """(66,) the hold :meth:`use_state_mask` set, or None."""
+        from .off_limb import OffLimbFromNetwork
+        return self.rollout.hold if isinstance(self.rollout, OffLimbFromNetwork) else None
 
     def batch_rollout(self, delta: torch.Tensor) -> torch.Tensor:
         """(B, T, 66) delta -> (B, T, 66) states: one batched call, or row by row."""
@@ -219,8 +227,12 @@ class MotionProblem:
                 human.goal_index, human.base_travel, reach)
             # The states off a hand goal's limb: the network's own for a person
             # standing with the goal in reach (off_limb_states), before any rollout.
-            human.use_state_mask(None if self._human_goal is None else config.off_limb_state_mask(
-                human.goal_index, human.base_travel, reach))
+            if self._human_goal is None:
+                human.use_state_mask(None)
+            else:
+                human.use_state_mask(
+                    config.off_limb_state_mask(human.goal_index, human.base_travel, reach),
+                    config.lower_body_hold(human.goal_index, human.base_travel, reach))
         if robot is not None:
             if self.horizon is None:
                 raise ValueError('a robot-only problem is not supported: give the human task '

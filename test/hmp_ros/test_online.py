@@ -457,6 +457,25 @@ def test_late_frames_ride_in_the_cycle_passes(network, motion, optimise):
     assert b.step_with_late(None, [])[1] == []
 
 
+def _standing_goal_cycle_and_late_answer(network, motion, cfg):
+    """A person standing, a right-wrist goal well within reach (fully gated): the
+    predictor, its goal cycle and the late answer carrying that cycle's delta."""
+    still = np.repeat(motion[40:41], 80, axis=0)
+    online = OnlinePredictor(network, horizon=30, optimise=True, config=cfg)
+    fill(online, still, 40)
+    plain = online.step()
+    wrist, pelvis = plain.key_points[-1, RWRIST], plain.key_points[-1, KEY_POINT_INDEX['pelvis']]
+    goal = wrist + np.array([0.0, 0.0, 0.15])
+    goal[:2] += 0.5 * (pelvis[:2] - wrist[:2])
+    online.set_goal(goal, 'rWrist')
+    cycle = online.step()
+    assert cycle.optimised
+    fill(online, still, 3, start=40)
+    _, answers = online.step_with_late(None, [online.last_stamp() - 2 * round(FRAME_NS)])
+    assert answers[0].reason.startswith('the newest solve')
+    return online, cycle, answers[0]
+
+
 def test_late_answers_keep_the_networks_states_off_the_limb_as_the_cycle_does(network, motion):
     """A standing person's hand goal (off_limb_states 'network'): the cycle's
     prediction off the wrist's limb is the network's own, and so is every late
@@ -467,34 +486,43 @@ def test_late_answers_keep_the_networks_states_off_the_limb_as_the_cycle_does(ne
     on = np.zeros(66, dtype=bool)
     for joint in limb_of('rWrist'):
         on[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
-    still = np.repeat(motion[40:41], 80, axis=0)        # a person standing
     moved = {}
     for states in ('network', 'optimised'):
-        online = OnlinePredictor(network, horizon=30, optimise=True,
-                                 config=config().replace(off_limb_states=states))
-        fill(online, still, 40)
-        plain = online.step()
-        wrist, pelvis = plain.key_points[-1, RWRIST], plain.key_points[-1, KEY_POINT_INDEX['pelvis']]
-        goal = wrist + np.array([0.0, 0.0, 0.15])
-        goal[:2] += 0.5 * (pelvis[:2] - wrist[:2])       # well within reach: fully gated
-        online.set_goal(goal, 'rWrist')
-        cycle = online.step()
-        assert cycle.optimised
+        online, cycle, answer = _standing_goal_cycle_and_late_answer(
+            network, motion, config().replace(off_limb_states=states))
         mask = online._tracks['default'].state_mask
         assert (mask is None) == (states == 'optimised')
         assert mask is None or float(mask.min()) == 0.0
-        fill(online, still, 3, start=40)
-        newest = online.last_stamp()
-        _, answers = online.step_with_late(None, [newest - 2 * round(FRAME_NS)])
-        assert answers[0].reason.startswith('the newest solve')
         offs = []
-        for p in (cycle, answers[0]):
+        for p in (cycle, answer):
             got = urdf_to_expmap(p.states_urdf, time_axis=0)
             own = urdf_to_expmap(p.network_states_urdf, time_axis=0)
             offs.append(float(np.abs(got[:, ~on] - own[:, ~on]).max()))
             assert float(np.abs(got[:, on] - own[:, on]).max()) > 1e-4   # the limb moved
         moved[states] = max(offs)
     assert moved['network'] < 1e-5 < 1e-4 < moved['optimised']
+
+
+def test_late_answers_hold_the_lower_body_as_the_cycle_does(network, motion):
+    """standing_lower_body 'held': in the cycle and in the late answer the base and
+    legs stay at their own network prediction's first frame."""
+    from hmp_ros.skeleton import JOINT_NAMES, rotation_slice
+    from hmp_ros.state import urdf_to_expmap
+
+    lower = np.zeros(66, dtype=bool)
+    lower[:6] = True
+    for joint in ('lHip', 'lKnee', 'lAnkle', 'lToe', 'rHip', 'rKnee', 'rAnkle', 'rToe'):
+        lower[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
+    online, cycle, answer = _standing_goal_cycle_and_late_answer(
+        network, motion, config().replace(standing_lower_body='held'))
+    assert online._tracks['default'].state_hold is not None
+    moves = []
+    for p in (cycle, answer):
+        got = urdf_to_expmap(p.states_urdf, time_axis=0)
+        own = urdf_to_expmap(p.network_states_urdf, time_axis=0)
+        np.testing.assert_allclose(got[:, lower], np.repeat(own[:1, lower], 30, axis=0), atol=1e-6)
+        moves.append(float(np.abs(own[:, lower] - own[:1, lower]).max()))
+    assert max(moves) > 1e-3       # the network's own lower body moves: the hold shows
 
 
 def test_late_frames_get_a_pass_of_their_own_when_the_solve_makes_none(network, motion):

@@ -110,7 +110,8 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     points off the goal's limb stay where the network put them; in the paper's
     rollout the network's reaction moves them. With off_limb_control 1000 delta
     off the limb is nearly untouched, with the paper's plain ||delta||^2 it is
-    not. Every set-up brings the wrist toward the goal."""
+    not. Every set-up brings the wrist toward the goal. With standing_lower_body
+    'held' the base and legs stay still, nearer the truth than the network's."""
     import torch
 
     from hmp_ros.evaluation.experiments import _network, _optimise
@@ -137,15 +138,26 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     network = _network(predictor, windows, 30)
     net_miss = [np.linalg.norm(w.points(s)[-1, i] - g)
                 for w, s, i, g in zip(windows, network, index, goals)]
-    share, moved = {}, {}
+    share, moved, lower_miss = {}, {}, {}
     paper = shipped.replace(off_limb_control=1.0, off_limb_states='optimised')
     weighted = paper.replace(off_limb_control=1000.0)
-    for name, config in (('shipped', shipped), ('paper', paper), ('weighted', weighted)):
+    held = shipped.replace(standing_lower_body='held')
+    lower = [KEY_POINT_INDEX[k] for k in ('pelvis', 'lKnee', 'rKnee', 'lAnkle', 'rAnkle')]
+    lower_miss['network'] = np.mean([np.linalg.norm(w.points(s)[-1, lower] - w.truth_points[-1, lower],
+                                                    axis=-1).mean() for w, s in zip(windows, network)])
+    for name, config in (('shipped', shipped), ('paper', paper), ('weighted', weighted),
+                         ('held', held)):
         states, deltas, _ = _optimise(predictor, windows, 30, config, goals, index)
+        lower_miss[name] = np.mean([np.linalg.norm(w.points(s)[-1, lower] - w.truth_points[-1, lower],
+                                                   axis=-1).mean() for w, s in zip(windows, states)])
         # Off the limb: the other arm, the pelvis and the legs (fully gated windows).
         gated = [k for k, (w, g) in enumerate(zip(windows, goals))
                  if shipped.off_limb_share(travel[k], goal_reach(g, w.last_points)) == 1.0]
         assert len(gated) >= len(windows) // 2
+        if name == 'held':     # the base and legs stay where the network's first frame has them
+            for k in gated:
+                points = windows[k].points(states[k])
+                np.testing.assert_allclose(points[-1, lower], points[0, lower], atol=1e-6)
         moved[name] = max(
             float(np.abs(windows[k].points(states[k])[-1][others(windows[k].wrist)]
                          - windows[k].points(network[k])[-1][others(windows[k].wrist)]).max())
@@ -163,3 +175,6 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
         assert np.mean(miss) < 0.5 * np.mean(net_miss), name
     assert share['weighted'] < 0.05 < 0.5 < share['paper']
     assert moved['shipped'] < 1e-6 < 0.01 < moved['paper']
+    # People raising a hand keep their feet: held, the lower body is nearer the truth.
+    assert lower_miss['held'] < 0.8 * lower_miss['shipped']
+    assert lower_miss['shipped'] == pytest.approx(lower_miss['network'], abs=1e-6)

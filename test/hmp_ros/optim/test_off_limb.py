@@ -97,6 +97,55 @@ def test_a_standing_persons_hand_goal_moves_the_limb_alone(standing_gru, key_poi
     assert moved['network'] < 1e-9 < 1e-3 < moved['optimised']
 
 
+def lower_body_channels():
+    on = torch.zeros(66, dtype=torch.bool)
+    on[:6] = True
+    for joint in ('lHip', 'lKnee', 'lAnkle', 'lToe', 'rHip', 'rKnee', 'rAnkle', 'rToe'):
+        on[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
+    return on
+
+
+def test_the_lower_body_hold_follows_the_gates():
+    held = OptimizationConfig().replace(standing_lower_body='held')
+    lower = lower_body_channels()
+    hold = held.lower_body_hold(WRIST, base_travel=0.0, goal_reach=0.3)
+    assert torch.all(hold[lower] == 1.0) and torch.all(hold[~lower] == 0.0)
+    half = held.lower_body_hold(WRIST, base_travel=0.2, goal_reach=0.3)
+    assert torch.allclose(half[lower], torch.full((int(lower.sum()),), 0.5, dtype=D))
+    # Nothing held: the default, walking, a pelvis goal, or the paper's states.
+    assert OptimizationConfig().lower_body_hold(WRIST, 0.0, 0.3) is None
+    assert held.lower_body_hold(WRIST, 0.5, 0.3) is None
+    assert held.lower_body_hold(KEY_POINT_INDEX['pelvis'], 0.0, 0.0) is None
+    assert held.replace(off_limb_states='optimised').lower_body_hold(WRIST, 0.0, 0.3) is None
+
+
+@pytest.mark.parametrize('method', ['gauss_newton', 'lbfgs'])
+def test_a_held_lower_body_stays_at_the_networks_first_frame(standing_gru, key_points, method):
+    """standing_lower_body 'held': the base and legs stay where the network's first
+    frame has them for the whole horizon; the rest off the limb is the network's
+    own, and the wrist still goes to its goal."""
+    roll, hist = standing_gru
+    on, lower = limb_channels(), lower_body_channels()
+    rest = ~on & ~lower
+    with torch.no_grad():
+        reference = roll(torch.zeros(10, 66, dtype=D))
+        start = key_points(torch.as_tensor(hist[-1:], dtype=D))[0]
+    # The network moves the lower body over the horizon (else the test shows nothing).
+    assert float((reference[:, lower] - reference[:1, lower]).abs().max()) > 1e-3
+    goal = (start[WRIST] + torch.tensor([0.1, 0.3, -0.15], dtype=D)).numpy()
+    cfg = OptimizationConfig().replace(standing_lower_body='held').with_solver(
+        method=method, max_iterations=30)
+    task = HumanTask(roll, key_points, 10, goal=goal, goal_index=WRIST,
+                     start_points=start.numpy(), base_travel=0.0)
+    result = MotionProblem(cfg, task, dtype=D).solve()
+    assert not result.fell_back and task.state_hold is not None
+    solved = result.aux['states']
+    torch.testing.assert_close(solved[:, lower], reference[:1, lower].expand(10, -1))
+    torch.testing.assert_close(solved[:, rest], reference[:, rest])
+    wrist = key_points(solved)[-1, WRIST]
+    assert float(torch.linalg.norm(wrist - torch.as_tensor(goal))) < 0.5 * 0.35
+
+
 def test_a_pelvis_goal_keeps_the_paper_rollout(standing_gru, key_points):
     roll, hist = standing_gru
     start = key_points(torch.as_tensor(hist[-1:], dtype=D))[0].numpy()

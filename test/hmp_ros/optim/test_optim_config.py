@@ -36,6 +36,7 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'base_position_control': 0}, 'base_position_control must be positive'),
     ({'off_limb_control': 0}, 'off_limb_control must be positive'),
     ({'off_limb_states': 'both'}, 'off_limb_states must be one of'),
+    ({'standing_lower_body': 'still'}, 'standing_lower_body must be one of'),
     ({'standing_travel': 0.5}, r'standing_travel \(0.5\) must be below moving_travel \(0.3\)'),
     ({'moving_travel': -1}, 'moving_travel must be positive'),
     ({'beyond_reach': 0.4}, r'within_reach \(0.5\) must be below beyond_reach \(0.4\)'),
