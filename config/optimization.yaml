@@ -178,11 +178,17 @@ base_position_control: 1.0
 # come from the network with delta as its input (hmp_ros/optim/off_limb.py).
 off_limb_states: network
 # With off_limb_states 'network', under the same gates: the base and the legs
-# from the network's prediction ('network'), or 'held' where its first frame
-# puts them for the whole horizon. A hand goal within reach needs no step, and
-# for people it never saw the network's legs are the largest error left on the
-# held-out styles' raises (docs/results/loso/limb/lower_body_held).
-standing_lower_body: network
+# held where the network's first frame puts them for the whole horizon
+# ('held'), or from the network's prediction ('network'). Not in the paper: a
+# hand goal within reach needs no step, and for people it never saw the
+# network moves a standing person's legs (masculine raises: ankles 5-10 cm
+# off at 1 s, where zero velocity is 0-0.2 cm off). Picked on the
+# leave-one-style-out folds (docs/results/loso/limb/lower_body_held), with the
+# goal-informed / network body error at 1 s:
+#   standing_lower_body  active elderly exhausted feminine masculine normal  mean
+#   network               0.658  0.547   0.515    0.682    0.809   0.611  0.637
+#   held                  0.417  0.400   0.374    0.423    0.546   0.323  0.414
+standing_lower_body: held
 
 # c_c's weight on delta's channels off the goal key point's limb (for a wrist:
 # the elbow, shoulder and inner shoulder, hmp_ros.skeleton.limb_of), relative

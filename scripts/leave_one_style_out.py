@@ -158,7 +158,8 @@ def reach_fold(args, style: str, checkpoint: Path, plots: Path) -> dict:
     result['optimization'] = {'delta_mode': shipped.delta_mode,
                               'base_position_control': shipped.base_position_control,
                               'off_limb_control': shipped.off_limb_control,
-                              'off_limb_states': shipped.off_limb_states}
+                              'off_limb_states': shipped.off_limb_states,
+                              'standing_lower_body': shipped.standing_lower_body}
     result['style'] = style
     result['start'] = args.start
     result['checkpoint'] = str(checkpoint.relative_to(ROOT) if checkpoint.is_relative_to(ROOT)
@@ -198,11 +199,13 @@ def _reaching_cell(path: Path) -> Tuple[str, Optional[float]]:
     factor = optimization.get('base_position_control')
     limb = optimization.get('off_limb_control', 1.0)    # before 2026-12-17 21:00: the paper's
     states = optimization.get('off_limb_states', 'optimised')   # before 2026-12-18: the paper's
+    lower = optimization.get('standing_lower_body', 'network')  # before 2026-12-18 03:00: the network's
     net = m['network']['body'][-1]
     ratio = m['optimized_goal']['body'][-1] / net
     return (f"{ratio:.2f} | {net / m['zero_velocity']['body'][-1]:.2f} "
             f"({result['n_windows']}" + ('' if factor is None else f', base {factor:g}')
-            + f', off-limb {limb:g}' + ('' if states == 'optimised' else f' {states}') + ')'), ratio
+            + f', off-limb {limb:g}' + ('' if states == 'optimised' else f' {states}')
+            + ('' if lower == 'network' else f', lower body {lower}') + ')'), ratio
 
 
 def summary(results_dir: Path) -> str:
@@ -213,7 +216,7 @@ def summary(results_dir: Path) -> str:
              "Reaching: the goal-informed body error at 1 s over the network's, and the "
              "network's over zero velocity's, on the style's raise-onset windows "
              '(`--reaching`; their number, `base_position_control`, `off_limb_control` and, unless the paper\'s, '
-             '`off_limb_states` in brackets).', '']
+             '`off_limb_states`, and `standing_lower_body` unless the network\'s, in brackets).', '']
     for config_dir in sorted(p for p in results_dir.iterdir() if p.is_dir()):
         found = sorted(p for p in config_dir.glob('*.json') if not p.name.endswith('.reaching.json'))
         # Only fold results: other studies keep their JSON beside them (limb/).

@@ -147,7 +147,7 @@ class OptimizationConfig:
     off_limb_states: str = 'network'       # states off the limb under the same gates:
                                            # 'network' (its own prediction) or 'optimised'
                                            # (the paper: the rollout with delta); OFF_LIMB_STATES
-    standing_lower_body: str = 'network'   # with off_limb_states 'network', under the same
+    standing_lower_body: str = 'held'      # with off_limb_states 'network', under the same
                                            # gates: the base and legs from the network's
                                            # prediction ('network') or 'held' where its first
                                            # frame puts them (a hand goal in reach needs no

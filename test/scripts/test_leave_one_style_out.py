@@ -112,6 +112,8 @@ def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_
             optimisation['off_limb_control'] = limb
         if style == 'elderly':
             optimisation['off_limb_states'] = 'network'
+        if style == 'active':
+            optimisation.update(off_limb_states='network', standing_lower_body='held')
         (fold / f'{style}.reaching.json').write_text(json.dumps(
             {'n_windows': 64, 'optimization': optimisation,
              'methods': methods(1.0, 2.0, 1.5, goal)}))
@@ -120,7 +122,7 @@ def test_the_summary_gives_each_folds_reaching_setting_and_their_mean(loso, tmp_
     (tmp_path / 'limb' / 'off_limb_grid.json').write_text(json.dumps({'weights': [1.0]}))
     text = loso.summary(tmp_path)
     assert '## `limb`' not in text
-    assert '| 0.80 | 0.50 (64, base 1, off-limb 1000) |' in text
+    assert '| 0.80 | 0.50 (64, base 1, off-limb 1000 network, lower body held) |' in text
     assert '| 0.90 | 0.50 (64, base 1, off-limb 100 network) |' in text
     assert '| 0.60 | 0.50 (64, base 1, off-limb 1) |' in text     # before the setting existed
     assert 'goal-informed / network at 1 s over 3 folds: **0.767**' in text
