@@ -123,7 +123,8 @@ def main(argv=None) -> int:
             {'folds': _shown(args.folds), 'windows': args.windows, 'weights': weights,
              'states': states, 'lower_body': lower, 'results': results}, indent=1))
         (args.out / 'README.md').write_text(
-            '# `off_limb_control` and `off_limb_states` on the leave-one-style-out folds\n\n'
+            '# `off_limb_control`, `off_limb_states` and `standing_lower_body` on the '
+            'leave-one-style-out folds\n\n'
             f'`benchmarks/off_limb_grid.py --folds {_shown(args.folds)} --weights {args.weights} '
             f'--states {args.states} --lower-body {args.lower_body} --windows {args.windows}`: goal-informed / network body error at 1 s on each '
             "held-out style's raise-onset windows (the wrist goal at 1 s), the prediction "

@@ -18,6 +18,12 @@ limb's rotations, 1 - share elsewhere. The limb's own states still come from
 the network with delta as its input, as in the paper, and the goal key point
 is the forward kinematics of the blended states, so every cost and every
 solver sees one consistent prediction.
+
+With ``standing_lower_body: held`` (:meth:`OptimizationConfig.lower_body_hold`)
+the base and the legs of the reference are held at its first frame for the
+whole horizon under the same share: a hand goal within reach needs no step,
+and for people it never saw the network moves a standing person's legs
+(README, "Goal-informed reaching").
 """
 
 from __future__ import annotations
