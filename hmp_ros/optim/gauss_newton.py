@@ -839,7 +839,10 @@ def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
         human.companion_states = companions.detach().clone()
     else:
         states = human.batch_rollout(rows)
-    if need_reference:
+    # A blending rollout (OffLimbFromNetwork) stores the network's own prediction
+    # itself; its row for delta = 0 is the blend's anchor, which may differ
+    # (standing_lower_body: held).
+    if need_reference and human.reference_states is None:
         human.reference_states = states[reference_row].detach().clone()
     return states[:batch.shape[0]]
 

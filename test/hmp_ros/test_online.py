@@ -9,6 +9,7 @@ from hmp_ros.kinematics import HumanModel
 from hmp_ros.model.predictor import MotionPredictor
 from hmp_ros.online import (MAX_HORIZON, NotReadyError, OnlinePredictor, resample_states)
 from hmp_ros.optim.config import OptimizationConfig
+from hmp_ros.optim.off_limb import blend_states
 from hmp_ros.scene.primitives import Scene, Sphere
 from hmp_ros.skeleton import KEY_POINT_INDEX, STATE_DIM
 from hmp_ros.synth import synthesize
@@ -380,8 +381,10 @@ def test_late_frames_with_the_newest_delta_in_one_pass(network, motion):
     with torch.no_grad():
         alone = network.predict(history, 30, delta).double().numpy()
     plain_alone = network.predict(history, 30).double().numpy()
-    mask = online._tracks['default'].state_mask    # the solve's blend (off_limb_states)
-    blended = alone if mask is None else plain_alone + mask.numpy() * (alone - plain_alone)
+    track = online._tracks['default']     # the solve's blend (off_limb_states, standing_lower_body)
+    blended = alone if track.state_mask is None else blend_states(
+        torch.as_tensor(alone), torch.as_tensor(plain_alone), track.state_mask,
+        track.state_hold).numpy()
     np.testing.assert_allclose(state_layout.urdf_to_expmap(late.states_urdf, time_axis=0),
                                blended, atol=1e-5)
     np.testing.assert_allclose(state_layout.urdf_to_expmap(late.network_states_urdf, time_axis=0),
@@ -489,7 +492,7 @@ def test_late_answers_keep_the_networks_states_off_the_limb_as_the_cycle_does(ne
     moved = {}
     for states in ('network', 'optimised'):
         online, cycle, answer = _standing_goal_cycle_and_late_answer(
-            network, motion, config().replace(off_limb_states=states))
+            network, motion, config().replace(off_limb_states=states, standing_lower_body='network'))
         mask = online._tracks['default'].state_mask
         assert (mask is None) == (states == 'optimised')
         assert mask is None or float(mask.min()) == 0.0
@@ -594,8 +597,11 @@ def test_a_budget_that_holds_a_linearisation_linearises_every_cycle(network, mot
 def _first_goal_cycles(network, motion, cycles, **solver):
     """A person's first ``cycles`` goal cycles (the preparation phase after each):
     (the plain prediction before the goal, the cycles, preparations run)."""
-    online = OnlinePredictor(network, horizon=30, config=config(max_iterations=1, **solver),
-                             optimise=True)
+    # The lower body from the network: these tests are of the cold start's
+    # mechanism, and their thresholds were set on that problem (with the lower
+    # body held one carried step gets the goal from 15 to 11 cm here, not to 7).
+    cfg = config(max_iterations=1, **solver).replace(standing_lower_body='network')
+    online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
     fill(online, motion, 40)
     plain = online.step()
     online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.1, -0.05, 0.1]), 'rWrist')

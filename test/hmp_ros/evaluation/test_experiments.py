@@ -129,7 +129,10 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     raises = [c for c in test_split_clips if 'raise-up' in c.name]
     windows = reaching_windows(load_motions(raises, cache_dir=tmp_path, progress=False))
     travel = observed_base_travel(np.stack([w.observed for w in windows]))
-    shipped = OptimizationConfig.default().with_solver(max_iterations=20)
+    # 'shipped' here: the network's states off the limb, the lower body too ('held'
+    # is the default since 2026-12-18, checked below on its own).
+    shipped = OptimizationConfig.default().with_solver(max_iterations=20).replace(
+        standing_lower_body='network')
     assert np.all(travel < shipped.standing_travel)
     predictor = MotionPredictor.from_checkpoint(models_path('hmp_default.safetensors'),
                                                 dtype=torch.float64)
@@ -141,7 +144,8 @@ def test_a_standing_person_reaches_with_the_limb(test_split_clips, tmp_path):
     share, moved, lower_miss = {}, {}, {}
     paper = shipped.replace(off_limb_control=1.0, off_limb_states='optimised')
     weighted = paper.replace(off_limb_control=1000.0)
-    held = shipped.replace(standing_lower_body='held')
+    held = OptimizationConfig.default().with_solver(max_iterations=20)
+    assert held.standing_lower_body == 'held'
     lower = [KEY_POINT_INDEX[k] for k in ('pelvis', 'lKnee', 'rKnee', 'lAnkle', 'rAnkle')]
     lower_miss['network'] = np.mean([np.linalg.norm(w.points(s)[-1, lower] - w.truth_points[-1, lower],
                                                     axis=-1).mean() for w, s in zip(windows, network)])

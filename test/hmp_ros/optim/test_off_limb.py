@@ -84,8 +84,8 @@ def test_a_standing_persons_hand_goal_moves_the_limb_alone(standing_gru, key_poi
     goal = (start[WRIST] + torch.tensor([0.1, 0.3, -0.15], dtype=D)).numpy()   # 0.4 m from the base
     moved = {}
     for states in ('network', 'optimised'):
-        cfg = OptimizationConfig().replace(off_limb_states=states).with_solver(
-            method=method, max_iterations=30)
+        cfg = OptimizationConfig().replace(off_limb_states=states, standing_lower_body='network'
+                                           ).with_solver(method=method, max_iterations=30)
         task = HumanTask(roll, key_points, 10, goal=goal, goal_index=WRIST,
                          start_points=start.numpy(), base_travel=0.0)
         result = MotionProblem(cfg, task, dtype=D).solve()
@@ -106,14 +106,15 @@ def lower_body_channels():
 
 
 def test_the_lower_body_hold_follows_the_gates():
-    held = OptimizationConfig().replace(standing_lower_body='held')
+    held = OptimizationConfig()
     lower = lower_body_channels()
     hold = held.lower_body_hold(WRIST, base_travel=0.0, goal_reach=0.3)
     assert torch.all(hold[lower] == 1.0) and torch.all(hold[~lower] == 0.0)
     half = held.lower_body_hold(WRIST, base_travel=0.2, goal_reach=0.3)
     assert torch.allclose(half[lower], torch.full((int(lower.sum()),), 0.5, dtype=D))
-    # Nothing held: the default, walking, a pelvis goal, or the paper's states.
-    assert OptimizationConfig().lower_body_hold(WRIST, 0.0, 0.3) is None
+    # Nothing held: 'network', walking, a pelvis goal, or the paper's states.
+    assert held.replace(standing_lower_body='network').lower_body_hold(WRIST, 0.0, 0.3) is None
+    assert OptimizationConfig().standing_lower_body == 'held'       # the default
     assert held.lower_body_hold(WRIST, 0.5, 0.3) is None
     assert held.lower_body_hold(KEY_POINT_INDEX['pelvis'], 0.0, 0.0) is None
     assert held.replace(off_limb_states='optimised').lower_body_hold(WRIST, 0.0, 0.3) is None
