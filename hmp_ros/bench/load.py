@@ -13,6 +13,7 @@ each loaded clip only and is stopped before the next unloaded one.
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -52,7 +53,6 @@ class CompetingProcess:
 
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a live process (Linux ``/proc``)."""
-    import os
     fields = open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
@@ -65,8 +65,7 @@ def goal_cycles_beside_load(predictor, clips: Sequence, config, max_cycles: int,
 
     Returns (unloaded run, loaded run, one record per loaded clip: the competing
     process's pid, the CPU seconds it used while that clip ran and the clip's
-    wall seconds). The
-    unloaded run keeps every ``reference_every``-th cycle's problem, as one
+    wall seconds). The unloaded run keeps every ``reference_every``-th cycle's problem, as one
     :func:`~.cycles.goal_cycles` call over all clips would; the loaded run
     keeps none.
     """

@@ -192,13 +192,18 @@ class OptimizationConfig:
         ``off_limb_states`` 'network' gives 1 on the goal key point's limb and
         1 - :meth:`off_limb_share` elsewhere (the base included). None where every
         share is 1: 'optimised', no goal, a goal on the pelvis, or a share of 0."""
+        share = self._network_states_share(goal_index, base_travel, goal_reach)
+        return None if share is None else _limb_of_goal(goal_index, off_limb=1.0 - share)
+
+    def _network_states_share(self, goal_index: Optional[int], base_travel: Optional[float],
+                              goal_reach: Optional[float]) -> Optional[float]:
+        """:meth:`off_limb_share` where states off the limb come from the network
+        (``off_limb_states`` 'network', a goal off the pelvis, a share above 0), else None."""
         if self.off_limb_states != 'network' or goal_index is None \
                 or goal_index == KEY_POINT_INDEX['pelvis']:
             return None
         share = self.off_limb_share(base_travel, goal_reach)
-        if share <= 0.0:
-            return None
-        return _limb_of_goal(goal_index, off_limb=1.0 - share)
+        return share if share > 0.0 else None
 
     def lower_body_hold(self, goal_index: Optional[int] = None,
                         base_travel: Optional[float] = None,
@@ -208,11 +213,11 @@ class OptimizationConfig:
         :meth:`off_limb_share` on the base and the legs with ``standing_lower_body``
         'held', 0 elsewhere. None where nothing is held: 'network', states not
         from the network (:meth:`off_limb_state_mask` None), or a share of 0."""
-        if self.standing_lower_body != 'held' \
-                or self.off_limb_state_mask(goal_index, base_travel, goal_reach) is None:
+        share = None if self.standing_lower_body != 'held' else \
+            self._network_states_share(goal_index, base_travel, goal_reach)
+        if share is None:
             return None
         import torch
-        share = self.off_limb_share(base_travel, goal_reach)
         hold = torch.zeros(66, dtype=torch.float64)
         hold[:6] = share
         for joint in LOWER_BODY_JOINTS:

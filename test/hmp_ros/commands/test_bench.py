@@ -12,6 +12,7 @@ import torch
 import shared_data
 from hmp_ros.bench import CompetingProcess, _clips, _paper_predictor
 from hmp_ros.bench import cycles as bench_cycles
+from hmp_ros.bench.load import cpu_seconds
 from hmp_ros.bench.data import reaching_clips, shipped_clips
 from hmp_ros.bench.limits import rollout_flops, step_weights
 from hmp_ros.bench.report import TARGETS, targets
@@ -182,9 +183,7 @@ def test_loaded_cycles_alternate_with_the_unloaded_ones_on_the_same_problems(pre
 def test_competing_process_burns_cpu_and_is_stopped():
     with CompetingProcess(settle_s=0.4) as competitor:
         pid = competitor.pid
-        stat = open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()
-        ticks = int(stat[11]) + int(stat[12])      # utime + stime
-        assert ticks > 0
+        assert cpu_seconds(pid) > 0                # utime + stime
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
 

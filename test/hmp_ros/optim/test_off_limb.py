@@ -14,11 +14,17 @@ D = torch.float64
 WRIST = KEY_POINT_INDEX['rWrist']
 
 
-def limb_channels(key_point='rWrist'):
+def channels_of(joints, base=False):
+    """(66,) bool: the rotations of ``joints``, and the base's six channels."""
     on = torch.zeros(66, dtype=torch.bool)
-    for joint in limb_of(key_point):
+    on[:6] = base
+    for joint in joints:
         on[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
     return on
+
+
+def limb_channels(key_point='rWrist'):
+    return channels_of(limb_of(key_point))
 
 
 def test_the_mask_follows_the_gates():
@@ -98,11 +104,8 @@ def test_a_standing_persons_hand_goal_moves_the_limb_alone(standing_gru, key_poi
 
 
 def lower_body_channels():
-    on = torch.zeros(66, dtype=torch.bool)
-    on[:6] = True
-    for joint in ('lHip', 'lKnee', 'lAnkle', 'lToe', 'rHip', 'rKnee', 'rAnkle', 'rToe'):
-        on[rotation_slice(JOINT_NAMES.index(joint) + 1)] = True
-    return on
+    return channels_of(('lHip', 'lKnee', 'lAnkle', 'lToe', 'rHip', 'rKnee', 'rAnkle', 'rToe'),
+                       base=True)
 
 
 def test_the_lower_body_hold_follows_the_gates():
