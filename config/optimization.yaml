@@ -135,15 +135,30 @@ solver:
   # Gauss-Newton, goal-only problems, online: a person's first goal cycle (no warm
   # start, so no rows to carry) needs an exact linearisation and a trial, about
   # 1.4 linearisations (31 ms here). 'solve': make them in the cycle, whatever the
-  # budget; 'defer': publish the network's own prediction (optimised false) and
-  # linearise after publication, in the preparation phase, so that the next cycle
-  # starts from those rows; 'auto': defer when wall_time is set and 1.4 x the last
-  # measured linearisation (30 ms until one is) would overrun it. Side by side on
-  # the bench's 12 reaching clips (docs/results/bench/cold_start): 'auto' took the
-  # in-cycle linearisations from 4 % of the cycles to none and the compute per
-  # frame p95 from 58 to 48 ms, but not the cycle p95 (37.0 against 37.5 ms), and
-  # each clip converged a cycle later (goal error p90 51 against 42 mm): 'solve'.
-  cold_start: solve
+  # budget; 'defer': publish the network's own prediction (optimised false,
+  # solver_status 'deferred') and linearise after publication, in the preparation
+  # phase, so that the next cycle starts from those rows; 'auto': defer when
+  # wall_time is set and 1.4 x the last measured linearisation (30 ms until one is)
+  # would overrun it. Side by side on the bench's 12 reaching clips at 30 Hz, 25 ms
+  # a solve (docs/results/bench/cold_start_first_cycle, 2026-12-18 05:07):
+  #   cold_start  cycle p50 / p95   goal error median   cost_ratio median
+  #   solve       29.6 / 47.3 ms    14.0 mm             3.77
+  #   auto        29.7 / 33.0 ms    15.1 mm             4.57
+  # Each clip's first cycle is the only one that linearises (4 % of the cycles)
+  # and sets the p95; deferred, each clip converges a cycle later. The goal probe
+  # into predictor_node at 30 Hz cannot tell them apart (median 1.7 cm with
+  # 'solve', 1.6 and 1.7 cm with 'auto', run one after the other).
+  cold_start: auto
+  # Gauss-Newton, goal-only problems, online: the trial after a carried start
+  # point (the previous solution evaluated on this cycle's data) is taken
+  # whatever the clock says ('always'), or skipped when the pass just measured
+  # says it would overrun wall_time ('within_budget'; the cycle then publishes
+  # that start point and keeps its rows). 'within_budget' holds the budget
+  # strictly (bench clips as above: p95 31.1 against 33.0 ms, goal error 15.7
+  # against 15.1 mm), but at predictor_node's 30 Hz the start point and its trial
+  # do not fit the node's solve budget and the probe's median went from 1.7 to
+  # 7.7 cm (4.1 cm with 25 ms a solve): 'always'.
+  carried_first_trial: always
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

@@ -53,6 +53,7 @@ SOLVER_METHODS = ('gauss_newton', 'lbfgs')
 HUMAN_POINTS = ('rigid', 'full')
 DELTA_CHANNELS = ('all', 'base_xy')
 COLD_START_MODES = ('auto', 'solve', 'defer')
+CARRIED_FIRST_TRIALS = ('within_budget', 'always')
 WARM_START_ALIGNMENTS = ('lag', 'time')     # WarmStart.initial / initial_goal_rows
 # How δ passes a network's velocity skip (hmp_ros.model.network).
 DELTA_MODES = ('acceleration', 'velocity')
@@ -102,10 +103,15 @@ class SolverConfig:
     exact_min_budget: Optional[float] = 0.045  # s: goal-only solves with a wall_time this long
                                             # linearise exactly every cycle instead of carrying
                                             # rows (carries_goal_rows); None = always carry
-    cold_start: str = 'solve'               # goal-only problems, online: a first cycle (no warm
+    cold_start: str = 'auto'                # goal-only problems, online: a first cycle (no warm
                                             # start, no rows) 'solve's as any other, or 'defer's its
                                             # linearisation to after publication; 'auto': defers
                                             # when it would overrun wall_time (OnlinePredictor)
+    carried_first_trial: str = 'always'     # goal-only problems, online: the trial after a
+                                            # carried start point is taken whatever the clock says;
+                                            # 'within_budget': skipped when the pass just measured
+                                            # says it would overrun wall_time (the cycle keeps the
+                                            # start point and its rows)
 
     def carries_goal_rows(self) -> bool:
         """Whether an online goal-only solve starts from carried goal rows.
@@ -368,6 +374,10 @@ def _check(cls, name, value, key):
         if name == 'cold_start':
             if value not in COLD_START_MODES:
                 raise ConfigError(f'{key} must be one of {COLD_START_MODES}, got {value!r}')
+            return value
+        if name == 'carried_first_trial':
+            if value not in CARRIED_FIRST_TRIALS:
+                raise ConfigError(f'{key} must be one of {CARRIED_FIRST_TRIALS}, got {value!r}')
             return value
         if name == 'method':
             if value not in SOLVER_METHODS:

@@ -39,7 +39,8 @@ A step is kept when the cost evaluated at the new point (one plain rollout)
 is lower, and mu shrinks; otherwise mu grows and the step is solved again.
 Budgets: ``max_iterations`` linearisations, ``max_evaluations`` rollouts
 and ``wall_time`` seconds (no pass is started that the measured pass times
-say would overrun it). The point returned has always been evaluated, so
+say would overrun it, but for the first trial step of a solve that did not
+start from carried rows). The point returned has always been evaluated, so
 its cost and states are exact. The guard is that of :mod:`.solver`:
 non-finite values return the fallback.
 """
@@ -660,10 +661,15 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
                     mu = max(mu / 3, MU_MIN)
             # A carried model gets one try: if its step fails, linearise exactly.
+            waited = False      # the carried trial left out for the budget
             for attempt in range(0 if accepted else 1 if from_carried else MAX_RETRIES):
-                # A solve always gets its first trial step, whatever the clock says.
-                first = iterations == 0 and attempt == 0
+                # A solve gets its first trial step whatever the clock says, but for one
+                # from carried rows under carried_first_trial 'within_budget': its start
+                # point is the previous solution on this cycle's data, publishable as it is.
+                first = iterations == 0 and attempt == 0 and not (
+                    from_carried and config.carried_first_trial == 'within_budget')
                 if evaluations >= max_evals or (over_budget(t_eval) and not first):
+                    waited = from_carried and evaluations < max_evals
                     break
                 trial, d, ev, value = evaluate(v, lin, mu)
                 if math.isfinite(value) and value < lin.cost:
@@ -672,6 +678,11 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                     mu = max(mu / 3, MU_MIN)
                     break
                 mu = min(mu * MU_GROWTH, MU_MAX)
+            if waited:
+                # The rows stay those of the start point, for the next cycle.
+                status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s ' \
+                    'left no room for the carried step'
+                break
             if from_carried and not accepted:
                 # Not carried on: the next solve linearises (if this one cannot).
                 model_rows = None

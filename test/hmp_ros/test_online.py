@@ -226,8 +226,10 @@ def test_a_carried_model_that_fails_keeps_the_warm_start_and_is_dropped(network,
     # the next cycle linearises afresh. With the paper's states off the limb: with
     # the network's own there (the default), this tiny network's first cycle lands
     # near enough to the goal that a wrong-way step can still win by shrinking delta.
+    # carried_first_trial 'always': the carried trial is taken whatever the clock says.
     online = OnlinePredictor(network, horizon=30, optimise=True, config=config(
-        wall_time=1e-6, cold_start='solve').replace(off_limb_states='optimised'))
+        wall_time=1e-6, cold_start='solve', carried_first_trial='always').replace(
+            off_limb_states='optimised'))
     fill(online, motion, 40)
     plain = online.step()
     goal = plain.key_points[-1, RWRIST] + np.array([0.25, -0.15, 0.2])
@@ -245,6 +247,39 @@ def test_a_carried_model_that_fails_keeps_the_warm_start_and_is_dropped(network,
     assert network_error > 1e-3          # not the network's own prediction
     assert second.goal_error < np.linalg.norm(plain.key_points[-1, RWRIST] - goal)
     assert track.warm.goal_rows is None
+
+
+def test_a_carried_trial_waits_for_the_budget(network, motion):
+    """carried_first_trial 'within_budget': with no time for a trial
+    after the carried start point, the cycle publishes that start point (the
+    previous solution on the new frame), takes no step and no backward pass, and
+    keeps the rows for the next cycle, one cycle older; with time, it steps."""
+    def cycles(wall_time):
+        online = OnlinePredictor(network, horizon=30, optimise=True, config=config(
+            wall_time=wall_time, cold_start='solve', carried_first_trial='within_budget'
+        ).replace(off_limb_states='optimised'))
+        fill(online, motion, 40)
+        plain = online.step()
+        online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.25, -0.15, 0.2]), 'rWrist')
+        first = online.step()
+        track = online._tracks['default']
+        rows, age = track.warm.goal_rows.clone(), track.warm.goal_rows_age
+        fill(online, motion, 1, start=40)
+        return first, online.step(), track, rows, age
+
+    first, second, track, rows, age = cycles(1e-6)
+    assert first.optimised and first.solver['iterations'] == 1     # a cold solve still steps
+    assert second.optimised and second.warm_started
+    assert second.solver['iterations'] == 0 and second.solver['linearisations'] == 0
+    assert second.solver['status'] == 'time_budget' and second.reason.startswith('warm start kept')
+    assert np.linalg.norm(second.network_states_urdf[-1] - second.states_urdf[-1]) > 1e-3
+    assert track.warm.goal_rows is not None and track.warm.goal_rows_age == age + 1
+    # Carried on as they were (by lag, an unchanged horizon keeps every row's place).
+    torch.testing.assert_close(track.warm.goal_rows, rows.to(track.warm.goal_rows.dtype))
+
+    _, stepped, _, _, _ = cycles(10.0)
+    assert stepped.solver['iterations'] >= 1
+    assert stepped.solver['cost_final'] < second.solver['cost_final']
 
 
 def test_solver_fallback_keeps_the_unoptimised_prediction(network, motion):
@@ -657,6 +692,10 @@ def test_cold_start_is_validated():
     from hmp_ros.optim.config import ConfigError
     with pytest.raises(ConfigError, match='cold_start'):
         OptimizationConfig.from_dict({'solver': {'cold_start': 'later'}})
+    with pytest.raises(ConfigError, match='carried_first_trial'):
+        OptimizationConfig.from_dict({'solver': {'carried_first_trial': 'sometimes'}})
+    assert OptimizationConfig.from_dict(
+        {'solver': {'carried_first_trial': 'always'}}).solver.carried_first_trial == 'always'
 
 
 def test_a_deferred_cold_start_answers_late_frames_in_its_rollout(network, motion):
