@@ -75,6 +75,7 @@ Jacobian rows come from batched passes of it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -207,6 +208,9 @@ class _Track:
     # (warm_stamp, problem) of the newest solve, for prepare(): valid while
     # warm_stamp is the track's (its solution is the warm start's).
     prepared: Optional[Tuple[int, Any]] = None
+    # warm_stamp of a deferred cold start (solver.cold_start): its preparation
+    # phase takes the solve's first step as well as linearising.
+    deferred_stamp: Optional[int] = None
     # (66,) share of each state channel the newest solve took from its rollout with
     # delta (HumanTask.state_mask; None: all): late answers carrying that delta
     # blend alike, so they are the same prediction as the cycle's.
@@ -969,13 +973,18 @@ class OnlinePredictor:
         prediction is published: when :meth:`preparation_due`, the exact goal
         rows at the newest solution (one batched forward and backward pass, on
         that cycle's history) become the warm start's, so that the next cycle
-        starts from them instead of linearising. True when it ran."""
+        starts from them instead of linearising. After a deferred cold start
+        it also takes the first step from them (:meth:`_prepare_deferred`), so
+        that the deferral costs the next cycle no convergence. True when it ran."""
         if not self.preparation_due(person):
             return False
         with self._lock:
             track = self._tracks[person]
             stamp, problem = track.prepared
             delta = track.warm.initial(problem.horizon, shift=0)['delta']   # the solution
+            deferred = track.deferred_stamp == stamp
+        if deferred:
+            return self._prepare_deferred(track, stamp, problem, delta)
         from .optim.gauss_newton import goal_rows_at
 
         started = time.perf_counter()
@@ -987,6 +996,30 @@ class OnlinePredictor:
                 return False
             track.warm.set_goal_rows(rows)
             track.prepared = None      # once per solution
+        return True
+
+    def _prepare_deferred(self, track: _Track, stamp: int, problem: MotionProblem,
+                          delta: torch.Tensor) -> bool:
+        """The first iteration of a deferred cold solve (one exact linearisation,
+        its trial batch, and the secant steps the budget holds), on the deferred
+        cycle's history: its solution and rows become the warm start, as if the
+        cycle had solved (``cold_start: solve``) but after publication."""
+        from .optim.gauss_newton import solve_gauss_newton
+
+        solver = dataclasses.replace(self.config.solver, max_iterations=1)
+        init = {'delta': delta.to(problem.dtype)}
+        result = solve_gauss_newton(problem, init, init, solver)
+        if result.failed or result.goal_rows is None:
+            return False
+        with self._lock:
+            if track.warm_stamp != stamp:
+                return False
+            goal = problem.human.goal
+            self._keep_warm(track, problem, stamp, result.variables, result.goal_rows,
+                            result.linearisations > 0, result.aux.get('key_points'),
+                            problem.human.goal_index, goal)
+            track.prepared = None      # once per solution
+            track.deferred_stamp = None
         return True
 
     def _defers_cold_start(self, problem: MotionProblem) -> bool:
@@ -1043,6 +1076,7 @@ class OnlinePredictor:
         cost = float(ev.total)
         self._keep_warm(track, problem, newest, {'delta': zeros[0]}, None, False,
                         ev.aux.get('key_points'), goal_index, goal)
+        track.deferred_stamp = newest
         result = SolveResult(DEFERRED, 0, 1, time.perf_counter() - started, cost, cost, False,
                              'cold start deferred: the goal rows are prepared after this cycle, '
                              'the next one starts from them', {'delta': zeros[0]},

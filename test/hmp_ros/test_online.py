@@ -661,11 +661,28 @@ def test_a_deferred_cold_start_publishes_the_network_and_prepares_the_next_cycle
     np.testing.assert_allclose(first.states_urdf, plain.states_urdf, atol=1e-5)   # one frame apart
     # The cost reported is that of what was published (delta = 0).
     assert first.solver['cost_final'] == first.solver['cost_initial'] > 0
-    assert prepared[0] and online.linearisation_time > 0
+    # The preparation took the solve's first step too: a delta and fresh rows.
+    assert prepared[0]
     assert second.optimised and second.warm_started
     assert second.solver['linearisations'] == 0 and second.solver['iterations'] == 1
     assert second.goal_error < 0.5 * first.goal_error, (first.goal_error, second.goal_error)
     assert third.optimised and third.goal_error < first.goal_error
+
+
+def test_a_deferred_cold_start_costs_the_next_cycle_no_convergence(network, motion):
+    """The preparation after a deferred cold start takes the first iteration the
+    cycle would have taken with 'solve' (on the same history), so the cycle after
+    it publishes the same prediction as 'solve''s second cycle."""
+    _, _, (solved_first, solved), _ = _first_goal_cycles(network, motion, 2, cold_start='solve')
+    online, _, (deferred_first, deferred), prepared = _first_goal_cycles(
+        network, motion, 2, cold_start='defer')
+    assert solved_first.optimised and solved_first.solver['linearisations'] == 1
+    assert deferred_first.solver['status'] == 'deferred' and prepared[0]
+    assert deferred.optimised and deferred.solver['linearisations'] == 0
+    assert online._tracks['default'].deferred_stamp is None
+    np.testing.assert_allclose(deferred.states_urdf, solved.states_urdf, atol=1e-4)
+    assert deferred.goal_error == pytest.approx(solved.goal_error, abs=1e-4)
+    assert deferred.goal_error < 0.5 * deferred_first.goal_error
 
 
 def test_cold_start_solve_and_auto(network, motion):
