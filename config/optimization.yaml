@@ -136,18 +136,23 @@ solver:
   # start, so no rows to carry) needs an exact linearisation and a trial, about
   # 1.4 linearisations (31 ms here). 'solve': make them in the cycle, whatever the
   # budget; 'defer': publish the network's own prediction (optimised false,
-  # solver_status 'deferred') and linearise after publication, in the preparation
-  # phase, so that the next cycle starts from those rows; 'auto': defer when
-  # wall_time is set and 1.4 x the last measured linearisation (30 ms until one is)
-  # would overrun it. Side by side on the bench's 12 reaching clips at 30 Hz, 25 ms
-  # a solve (docs/results/bench/cold_start_first_cycle, 2026-12-18 05:07):
-  #   cold_start  cycle p50 / p95   goal error median   cost_ratio median
-  #   solve       29.6 / 47.3 ms    14.0 mm             3.77
-  #   auto        29.7 / 33.0 ms    15.1 mm             4.57
+  # solver_status 'deferred') and take that first iteration after publication, in
+  # the preparation phase, so that the next cycle goes on from it as 'solve''s
+  # second cycle would; 'auto': defer when wall_time is set and 1.4 x the last
+  # measured linearisation (30 ms until one is) would overrun it. Side by side on
+  # the bench's 12 reaching clips at 30 Hz, 25 ms a solve
+  # (docs/results/bench/cold_start_first_cycle, 2026-12-18):
+  #   cold_start                    cycle p50 / p95   goal error median
+  #   solve (05:07)                 29.6 / 47.3 ms    14.0 mm
+  #   auto, preparation linearises  29.7 / 33.0 ms    15.1 mm
+  #   solve (05:34)                 30.6 / 34.7 ms    14.0 mm
+  #   auto (shipped)                30.5 / 33.8 ms    14.2 mm
   # Each clip's first cycle is the only one that linearises (4 % of the cycles)
-  # and sets the p95; deferred, each clip converges a cycle later. The goal probe
-  # into predictor_node at 30 Hz cannot tell them apart (median 1.7 cm with
-  # 'solve', 1.6 and 1.7 cm with 'auto', run one after the other).
+  # and, with 'solve', sets the p95 when the machine is otherwise quick. The
+  # cost_ratio median is 4.4 against 3.8: the deferred cycles (the network's
+  # prediction) are among its reference problems. The goal probe into
+  # predictor_node at 30 Hz cannot tell them apart (median 1.7 cm with 'solve',
+  # 1.6 and 1.7 cm with 'auto'): there a preparation phase rarely fits the tick.
   cold_start: auto
   # Gauss-Newton, goal-only problems, online: the trial after a carried start
   # point (the previous solution evaluated on this cycle's data) is taken
