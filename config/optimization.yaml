@@ -148,12 +148,16 @@ solver:
   #   solve (05:34)                 30.6 / 34.7 ms    14.0 mm
   #   auto (shipped)                30.5 / 33.8 ms    14.2 mm
   # Each clip's first cycle is the only one that linearises (4 % of the cycles)
-  # and, with 'solve', sets the p95 when the machine is otherwise quick. The
-  # cost_ratio median is 4.4 against 3.8: the deferred cycles (the network's
-  # prediction) are among its reference problems. The goal probe into
-  # predictor_node at 30 Hz cannot tell them apart (median 1.7 cm with 'solve',
-  # 1.6 and 1.7 cm with 'auto'): there a preparation phase rarely fits the tick.
-  cold_start: auto
+  # and, with 'solve', sets the p95 when the machine is otherwise quick; the
+  # bench runs a preparation phase after every cycle, outside the cycle's time.
+  # The node does not: at rate_hz 30 its tick has no room for one after a
+  # deferred cycle, so the next cycle linearises in the cycle instead, a frame
+  # later. The goal probe into predictor_node at 30 Hz (median distance to the
+  # goal, runs alternating, 2026-12-18): 'solve' 1.7, 1.5, 1.9 cm; 'auto' 1.6,
+  # 1.7 cm (preparation linearising only), then 2.3, 2.4 cm (as shipped for
+  # 'auto' now), with more frames answered late. The node is what a robot runs:
+  # 'solve'. 'auto' is for set-ups whose ticks hold a preparation phase.
+  cold_start: solve
   # Gauss-Newton, goal-only problems, online: the trial after a carried start
   # point (the previous solution evaluated on this cycle's data) is taken
   # whatever the clock says ('always'), or skipped when the pass just measured

@@ -968,6 +968,16 @@ class OnlinePredictor:
                 return False
             return track.warm.goal_rows is None or track.warm.goal_rows_age >= solver.carried_cycles
 
+    def preparation_steps(self, person: str = DEFAULT_PERSON) -> bool:
+        """Whether the preparation now due for ``person`` follows a deferred cold
+        start, so that it takes the solve's first step as well (it then costs
+        about a linearisation and a trial batch, not a linearisation)."""
+        with self._lock:
+            track = self._tracks.get(person)
+            return bool(track is not None and track.prepared is not None
+                        and track.deferred_stamp is not None
+                        and track.prepared[0] == track.deferred_stamp)
+
     def prepare(self, person: str = DEFAULT_PERSON) -> bool:
         """The preparation phase of a real-time iteration, for after a cycle's
         prediction is published: when :meth:`preparation_due`, the exact goal

@@ -115,6 +115,9 @@ DEFAULT_NICE = -5
 # s: what a preparation phase (one batched forward and backward pass) is assumed to
 # take until one has been measured.
 PREPARATION_ESTIMATE_S = 0.03
+# s: the same for the preparation after a deferred cold start, which also takes
+# the solve's first step (a linearisation and its trial batch).
+STEPPING_PREPARATION_ESTIMATE_S = 0.045
 
 
 class PredictorNodeError(RuntimeError):
@@ -313,7 +316,10 @@ class PredictorNode(Node):
         self.model_path = model_path
         self.preparations = 0            # solver preparation phases run between cycles
         self.preparations_skipped = 0    # due, but no time left in the tick
-        self._preparation_s = PREPARATION_ESTIMATE_S
+        # Measured per kind: a stepping preparation must not make the plain ones
+        # look too long for the tick (a skipped one is never measured again).
+        self._preparation_s = {False: PREPARATION_ESTIMATE_S,
+                               True: STEPPING_PREPARATION_ESTIMATE_S}
         self.invalid_messages = 0
         self.errors = 0
         self.predictions = 0
@@ -603,7 +609,8 @@ class PredictorNode(Node):
         online = self._online
         if not online.optimise or not online.preparation_due():
             return
-        if time.perf_counter() - started + self._preparation_s > self._tick_period_s:
+        stepping = online.preparation_steps()
+        if time.perf_counter() - started + self._preparation_s[stepping] > self._tick_period_s:
             self.preparations_skipped += 1
             return
         begin = time.perf_counter()
@@ -615,7 +622,7 @@ class PredictorNode(Node):
             return
         if prepared:
             self.preparations += 1
-            self._preparation_s = time.perf_counter() - begin
+            self._preparation_s[stepping] = time.perf_counter() - begin
 
     def _late_stamps(self) -> List[int]:
         """The frames of the prediction cycles missed since the last answer (at

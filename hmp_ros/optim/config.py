@@ -103,7 +103,7 @@ class SolverConfig:
     exact_min_budget: Optional[float] = 0.045  # s: goal-only solves with a wall_time this long
                                             # linearise exactly every cycle instead of carrying
                                             # rows (carries_goal_rows); None = always carry
-    cold_start: str = 'auto'                # goal-only problems, online: a first cycle (no warm
+    cold_start: str = 'solve'               # goal-only problems, online: a first cycle (no warm
                                             # start, no rows) 'solve's as any other, or 'defer's its
                                             # linearisation to after publication; 'auto': defers
                                             # when it would overrun wall_time (OnlinePredictor)

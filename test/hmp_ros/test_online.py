@@ -680,9 +680,25 @@ def test_a_deferred_cold_start_costs_the_next_cycle_no_convergence(network, moti
     assert deferred_first.solver['status'] == 'deferred' and prepared[0]
     assert deferred.optimised and deferred.solver['linearisations'] == 0
     assert online._tracks['default'].deferred_stamp is None
+    assert not online.preparation_steps()      # the next preparation only linearises
     np.testing.assert_allclose(deferred.states_urdf, solved.states_urdf, atol=1e-4)
     assert deferred.goal_error == pytest.approx(solved.goal_error, abs=1e-4)
     assert deferred.goal_error < 0.5 * deferred_first.goal_error
+
+
+def test_preparation_steps_tells_a_deferred_preparation(network, motion):
+    """preparation_steps: True only for the preparation due after a deferred
+    cold start (the node times those apart from plain ones)."""
+    cfg = config(max_iterations=1, cold_start='defer').replace(standing_lower_body='network')
+    online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
+    fill(online, motion, 40)
+    assert not online.preparation_steps() and not online.preparation_steps('nobody')
+    plain = online.step()
+    online.set_goal(plain.key_points[-1, RWRIST] + np.array([0.1, -0.05, 0.1]), 'rWrist')
+    assert online.step().solver['status'] == 'deferred'
+    assert online.preparation_due() and online.preparation_steps()
+    assert online.prepare()
+    assert not online.preparation_steps()
 
 
 def test_cold_start_solve_and_auto(network, motion):
