@@ -146,7 +146,7 @@ solver:
   #   solve (05:07)                 29.6 / 47.3 ms    14.0 mm
   #   auto, preparation linearises  29.7 / 33.0 ms    15.1 mm
   #   solve (05:34)                 30.6 / 34.7 ms    14.0 mm
-  #   auto (shipped)                30.5 / 33.8 ms    14.2 mm
+  #   auto, preparation steps       30.5 / 33.8 ms    14.2 mm
   # Each clip's first cycle is the only one that linearises (4 % of the cycles)
   # and, with 'solve', sets the p95 when the machine is otherwise quick; the
   # bench runs a preparation phase after every cycle, outside the cycle's time.
@@ -154,8 +154,8 @@ solver:
   # deferred cycle, so the next cycle linearises in the cycle instead, a frame
   # later. The goal probe into predictor_node at 30 Hz (median distance to the
   # goal, runs alternating, 2026-12-18): 'solve' 1.7, 1.5, 1.9 cm; 'auto' 1.6,
-  # 1.7 cm (preparation linearising only), then 2.3, 2.4 cm (as shipped for
-  # 'auto' now), with more frames answered late. The node is what a robot runs:
+  # 1.7 cm (preparation linearising only), then 2.3, 2.4 cm (preparation
+  # stepping, as 'auto' now does), with more frames answered late. The node is what a robot runs:
   # 'solve'. 'auto' is for set-ups whose ticks hold a preparation phase.
   cold_start: solve
   # Gauss-Newton, goal-only problems, online: the trial after a carried start
