@@ -152,11 +152,13 @@ solver:
   # bench runs a preparation phase after every cycle, outside the cycle's time.
   # The node does not: at rate_hz 30 its tick has no room for one after a
   # deferred cycle, so the next cycle linearises in the cycle instead, a frame
-  # later. The goal probe into predictor_node at 30 Hz (median distance to the
-  # goal, runs alternating, 2026-12-18): 'solve' 1.7, 1.5, 1.9 cm; 'auto' 1.6,
-  # 1.7 cm (preparation linearising only), then 2.3, 2.4 cm (preparation
-  # stepping, as 'auto' now does), with more frames answered late. The node is what a robot runs:
-  # 'solve'. 'auto' is for set-ups whose ticks hold a preparation phase.
+  # later, and the deferral gains the node nothing. The goal probe into
+  # predictor_node at 30 Hz (median distance to the goal, 2026-12-18): 'solve'
+  # 1.7, 1.5, 1.9 cm; 'auto' 1.6, 1.7 cm (preparation linearising only), then
+  # 2.3, 2.4, 1.5 cm (preparation stepping, as 'auto' now does; 3 deferred
+  # cycles in the last run, one a clip): within the probe's own spread. The
+  # bench's gain is work moved out of the timed cycle: 'solve'. 'auto' is for
+  # set-ups whose ticks hold a preparation phase.
   cold_start: solve
   # Gauss-Newton, goal-only problems, online: the trial after a carried start
   # point (the previous solution evaluated on this cycle's data) is taken
