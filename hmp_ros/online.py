@@ -230,6 +230,12 @@ class _Track:
                 'resets_undone': self.resets_undone, 'buffered': len(self.stamps)}
 
 
+def _prepares_deferred(track: _Track) -> bool:
+    """Whether the track's pending preparation is that of a deferred cold start."""
+    return track.prepared is not None and track.deferred_stamp is not None \
+        and track.prepared[0] == track.deferred_stamp
+
+
 def _check_horizon(horizon) -> int:
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
         raise ValueError(f'horizon must be an integer number of frames, got {horizon!r}')
@@ -974,9 +980,7 @@ class OnlinePredictor:
         about a linearisation and a trial batch, not a linearisation)."""
         with self._lock:
             track = self._tracks.get(person)
-            return bool(track is not None and track.prepared is not None
-                        and track.deferred_stamp is not None
-                        and track.prepared[0] == track.deferred_stamp)
+            return track is not None and _prepares_deferred(track)
 
     def prepare(self, person: str = DEFAULT_PERSON) -> bool:
         """The preparation phase of a real-time iteration, for after a cycle's
@@ -992,7 +996,7 @@ class OnlinePredictor:
             track = self._tracks[person]
             stamp, problem = track.prepared
             delta = track.warm.initial(problem.horizon, shift=0)['delta']   # the solution
-            deferred = track.deferred_stamp == stamp
+            deferred = _prepares_deferred(track)
         if deferred:
             return self._prepare_deferred(track, stamp, problem, delta)
         from .optim.gauss_newton import goal_rows_at

@@ -223,12 +223,7 @@ class OptimizationConfig:
             self._network_states_share(goal_index, base_travel, goal_reach)
         if share is None:
             return None
-        import torch
-        hold = torch.zeros(66, dtype=torch.float64)
-        hold[:6] = share
-        for joint in LOWER_BODY_JOINTS:
-            hold[rotation_slice(JOINT_NAMES.index(joint) + 1)] = share
-        return hold
+        return _joint_channels(LOWER_BODY_JOINTS, share, elsewhere=0.0, base=True)
 
     def control_channel_weights(self, goal_index: Optional[int] = None,
                                 base_travel: Optional[float] = None,
@@ -292,11 +287,19 @@ def _limb_of_goal(goal_index: Optional[int], off_limb: float) -> 'torch.Tensor':
     """(66,) float64: 1 on the rotations of the goal key point's limb
     (:func:`~hmp_ros.skeleton.limb_of`), ``off_limb`` elsewhere (everywhere for
     no goal)."""
+    joints = () if goal_index is None else limb_of(KEY_POINTS[goal_index])
+    return _joint_channels(joints, 1.0, elsewhere=off_limb)
+
+
+def _joint_channels(joints, value: float, elsewhere: float, base: bool = False) -> 'torch.Tensor':
+    """(66,) float64: ``value`` on the rotations of ``joints`` (and on the base's
+    six channels with ``base``), ``elsewhere`` on the rest."""
     import torch
-    values = torch.full((66,), off_limb, dtype=torch.float64)
-    if goal_index is not None:
-        for joint in limb_of(KEY_POINTS[goal_index]):
-            values[rotation_slice(JOINT_NAMES.index(joint) + 1)] = 1.0
+    values = torch.full((66,), elsewhere, dtype=torch.float64)
+    if base:
+        values[:6] = value
+    for joint in joints:
+        values[rotation_slice(JOINT_NAMES.index(joint) + 1)] = value
     return values
 
 
