@@ -52,6 +52,8 @@ setup(
     packages=find_packages(
         include=[f'{p}{s}' for p in ('hmp_ros', 'msg_adapters', 'hmp_ros_nodes') for s in ('', '.*')]
     ),
+    # The native kernels' C sources, compiled at first use (hmp_ros.model.native).
+    package_data={'hmp_ros.model.native': ['*.c']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),

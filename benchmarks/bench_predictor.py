@@ -38,20 +38,29 @@ def main():
     report(f'{args.model.name}: {args.horizon} frames ahead, {args.threads} thread(s); '
            f'real time at 30 Hz needs < 33 ms', medians, 'one person')
 
-    # The decoder's loops compiled by TorchScript (the default) against the same
-    # loops run by Python (hmp_ros/model/fused_decoder.py, _scripted).
+    # The decoder's loops in the native kernel (hmp_ros/model/native, the default
+    # where a C compiler builds it), compiled by TorchScript (the fallback), and
+    # run by Python (hmp_ros/model/fused_decoder.py, _scripted). Batch rows as the
+    # goal solve uses them: 1-2 for a start point, 5 for a trial batch, 3 goal
+    # rows for a linearisation.
     from hmp_ros.model.fused_decoder import FusedDecoder
-    decoders = {'scripted': predictor.decoder,
-                'python': FusedDecoder(predictor.network, script=False)}
+    from hmp_ros.model.native import build
+    decoders = {'scripted': FusedDecoder(predictor.network, native=False),
+                'python': FusedDecoder(predictor.network, script=False, native=False)}
+    if predictor.decoder.native is not None:
+        decoders = {'native': predictor.decoder, **decoders}
+    else:
+        print(f"native kernel unavailable: {build.unavailable_reason('gru_rollout')}")
     rollout = predictor.prepare(history)
-    trials = torch.full((5, args.horizon, 66), 1e-4)
 
-    def decode(decoder, grad):
+    def decode(decoder, rows, grad):
+        trials = torch.full((rows, args.horizon, 66), 1e-4)
+
         def run():
             rollout_decoder, predictor.decoder = predictor.decoder, decoder
             try:
                 if grad:
-                    d = trials[:4].clone().requires_grad_(True)
+                    d = trials.clone().requires_grad_(True)
                     rollout(d)[:, -1].sum().backward()
                 else:
                     with torch.no_grad():
@@ -60,9 +69,10 @@ def main():
                 predictor.decoder = rollout_decoder
         return run
 
-    medians = compare({f'{name}{" fwd+bwd x4" if grad else " rollout x5"}': decode(dec, grad)
-                       for grad in (False, True) for name, dec in decoders.items()}, repeats=21)
-    report('decoder loops: TorchScript against Python', medians, 'python rollout x5')
+    cases = [(1, False), (2, False), (5, False), (3, True)]
+    medians = compare({f'{name} {"fwd+bwd" if grad else "rollout"} x{rows}': decode(dec, rows, grad)
+                       for rows, grad in cases for name, dec in decoders.items()}, repeats=21)
+    report('decoder loops: native kernel, TorchScript and Python', medians, 'scripted rollout x5')
 
 
 if __name__ == '__main__':

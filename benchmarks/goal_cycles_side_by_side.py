@@ -120,7 +120,8 @@ def main(argv=None) -> int:
                         help='cost_ratio of every N-th cycle against L-BFGS (0: off)')
     parser.add_argument('--setup', action='append', default=None, metavar='NAME:key=value,...',
                         help='instead of the four set-ups: solver overrides (repeatable); '
-                             'the key prepare=0 turns the preparation phase off')
+                             'the key prepare=0 turns the preparation phase off, native=false '
+                             'the C rollout kernel')
     parser.add_argument('--stride', type=int, default=1, metavar='N',
                         help='a cycle on every N-th frame, as a node at 30 / N Hz (1)')
     parser.add_argument('--settle', type=int, default=5, metavar='N',
@@ -152,6 +153,15 @@ def main(argv=None) -> int:
                 predictors[name] = MotionPredictor.from_checkpoint(
                     args.model or models_path('hmp_default.safetensors'),
                     start=start_named(str(overrides.pop('start'))))
+            # native=false: the same weights with the torch rollout loop only
+            # (hmp_ros.model.native off), to set the C kernel beside it.
+            if 'native' in overrides:
+                native = overrides.pop('native')
+                if name not in predictors:
+                    predictors[name] = MotionPredictor.from_checkpoint(
+                        args.model or models_path('hmp_default.safetensors'))
+                if not native:
+                    predictors[name].decoder.native = None
             # Keys of OptimizationConfig itself (off_limb_control, ...) change the
             # problem, so that set-up gets its own references below.
             top = {k: overrides.pop(k) for k in list(overrides) if k in TOP_LEVEL_KEYS}

@@ -170,6 +170,12 @@ solver:
   # do not fit the node's solve budget and the probe's median went from 1.7 to
   # 7.7 cm (4.1 cm with 25 ms a solve): 'always'.
   carried_first_trial: always
+  # Gauss-Newton, batched rollouts: candidates in each trial batch. 5: the damped
+  # step, its half and quarter, and the step damped 1e3 and 1e6 times more; 3: the
+  # step, its half, and the step damped 1e3 times more; 1: the damped step alone.
+  # Each is a batch row, and with the native rollout (hmp_ros/model/native) a row
+  # costs its share of the pass.
+  trial_steps: 5
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

@@ -38,6 +38,7 @@ from typing import List, Optional, Tuple
 import torch
 
 from ..skeleton import STATE_DIM
+from .native.rollout import NativeRollout
 from .network import MotionNetwork
 
 
@@ -48,7 +49,7 @@ class FusedDecoder:
     The network's parameters must not change afterwards (call again if they do).
     """
 
-    def __init__(self, network: MotionNetwork, script: bool = True):
+    def __init__(self, network: MotionNetwork, script: bool = True, native: bool = True):
         gru = network.gru
         # The loops, compiled by TorchScript unless ``script`` is False (see _scripted).
         self._forward_fn, self._backward_fn = loops(script)
@@ -90,6 +91,10 @@ class FusedDecoder:
             self.w_out = w_out.contiguous()                                         # (66, H)
             self.w_out_t = w_out.t().contiguous()                                   # (H, 66)
             self.b_out = (network.out.bias * vel_std + vel_mean).contiguous()         # (66,)
+        # Rollouts of float32 CPU inputs (forward, and backward through _Rollout) run
+        # in the C kernel where it builds (hmp_ros.model.native): the same loops
+        # without the per-operation overhead. None: the torch loops for everything.
+        self.native = NativeRollout.create(self) if native else None
 
     def decode(self, last_state: torch.Tensor, first_velocity: torch.Tensor, hidden: torch.Tensor,
                horizon: int, delta: Optional[torch.Tensor] = None) -> torch.Tensor:
@@ -112,9 +117,13 @@ class FusedDecoder:
             hidden = hidden.expand(-1, b, -1)
         if delta is not None and torch.is_grad_enabled() and delta.requires_grad:
             return _Rollout.apply(delta[:, :horizon], last_state, first_velocity, hidden, self)
+        step_delta = None if delta is None else delta[:, :horizon]
+        if self.native is not None and NativeRollout.fits(last_state, first_velocity,
+                                                          hidden, step_delta):
+            return self.native(last_state, first_velocity, hidden, horizon, step_delta,
+                               self.delta_persists)
         with torch.no_grad():
-            states, _ = self._forward(last_state, first_velocity, hidden, horizon,
-                                      None if delta is None else delta[:, :horizon], False)
+            states, _ = self._forward(last_state, first_velocity, hidden, horizon, step_delta, False)
         return states
 
     def _forward(self, last_state, first_velocity, hidden, horizon, delta, keep: bool):
@@ -302,12 +311,23 @@ class _Rollout(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, delta, last_state, first_velocity, hidden, decoder: 'FusedDecoder'):
-        states, saved = decoder._forward(last_state, first_velocity, hidden, delta.shape[1],
-                                         delta, True)
+        ctx.native = decoder.native is not None and NativeRollout.fits(
+            delta, last_state, first_velocity, hidden)
+        if ctx.native:
+            states, saved = decoder.native.forward(last_state, first_velocity, hidden,
+                                                   delta.shape[1], delta, decoder.delta_persists,
+                                                   True)
+        else:
+            states, saved = decoder._forward(last_state, first_velocity, hidden, delta.shape[1],
+                                             delta, True)
         ctx.decoder = decoder
         ctx.saved = saved
         return states
 
     @staticmethod
     def backward(ctx, grad_states):
-        return ctx.decoder._backward(grad_states.contiguous(), ctx.saved), None, None, None, None
+        if ctx.native:
+            grad = ctx.decoder.native.backward(grad_states, ctx.saved, ctx.decoder.delta_persists)
+        else:
+            grad = ctx.decoder._backward(grad_states.contiguous(), ctx.saved)
+        return grad, None, None, None, None

@@ -54,6 +54,7 @@ HUMAN_POINTS = ('rigid', 'full')
 DELTA_CHANNELS = ('all', 'base_xy')
 COLD_START_MODES = ('auto', 'solve', 'defer')
 CARRIED_FIRST_TRIALS = ('within_budget', 'always')
+TRIAL_STEP_COUNTS = (1, 3, 5)
 WARM_START_ALIGNMENTS = ('lag', 'time')     # WarmStart.initial / initial_goal_rows
 # How δ passes a network's velocity skip (hmp_ros.model.network).
 DELTA_MODES = ('acceleration', 'velocity')
@@ -112,6 +113,10 @@ class SolverConfig:
                                             # 'within_budget': skipped when the pass just measured
                                             # says it would overrun wall_time (the cycle keeps the
                                             # start point and its rows)
+    trial_steps: int = 5                    # Gauss-Newton, batched rollouts: candidates per
+                                            # trial batch; 5 = the step, its half and quarter, and
+                                            # the step damped 1e3 and 1e6 times more; 3 = the step,
+                                            # its half, damped 1e3 times more; 1 = the step alone
 
     def carries_goal_rows(self) -> bool:
         """Whether an online goal-only solve starts from carried goal rows.
@@ -382,6 +387,10 @@ def _check(cls, name, value, key):
             if value not in CARRIED_FIRST_TRIALS:
                 raise ConfigError(f'{key} must be one of {CARRIED_FIRST_TRIALS}, got {value!r}')
             return value
+        if name == 'trial_steps':
+            if isinstance(value, bool) or value not in TRIAL_STEP_COUNTS:
+                raise ConfigError(f'{key} must be one of {TRIAL_STEP_COUNTS}, got {value!r}')
+            return int(value)
         if name == 'method':
             if value not in SOLVER_METHODS:
                 raise ConfigError(f'{key} must be one of {SOLVER_METHODS}, got {value!r}')

@@ -586,10 +586,11 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
     def trial_steps(model: _Linearisation, damping: float) -> List[torch.Tensor]:
         d = _step(prior, model, damping, config.max_robot_step)
-        if not batched_trials:
+        if not batched_trials or config.trial_steps == 1:
             return [d]
-        return [s * d for s in TRIAL_SCALES] + \
-            [_step(prior, model, damping * m, config.max_robot_step) for m in TRIAL_DAMPING]
+        scales, dampings = TRIAL_SETS[config.trial_steps]
+        return [s * d for s in scales] + \
+            [_step(prior, model, damping * m, config.max_robot_step) for m in dampings]
 
     def evaluate(v0: torch.Tensor, model: _Linearisation, damping: float
                  ) -> Tuple[torch.Tensor, torch.Tensor, Evaluation, float]:
@@ -743,6 +744,10 @@ class _Fallback(Exception):
 # the gradient), for a model whose direction is off (a carried one, say).
 TRIAL_SCALES = (1.0, 0.5, 0.25)
 TRIAL_DAMPING = (1e3, 1e6)
+# solver.trial_steps -> (scales of the damped step, further dampings) of a trial batch.
+# Each candidate is a batch row, and with the native rollout a row costs about
+# its share of a pass (hmp_ros/model/native), so fewer rows are a shorter pass.
+TRIAL_SETS = {5: (TRIAL_SCALES, TRIAL_DAMPING), 3: ((1.0, 0.5), (1e3,))}
 
 
 def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) -> list:

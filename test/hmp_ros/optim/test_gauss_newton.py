@@ -406,3 +406,38 @@ def test_probes_make_stale_goal_rows_exact_on_their_span(shipped, make_history, 
     assert float((probed - exact).norm()) < 0.9 * float((stale - exact).norm())
     # No profiles (one): the rows and delta only, 4 directions.
     assert gn._probe_directions(problem, layout, stale, v, 1)[0].shape[0] == 4
+
+
+class BatchSizes(CountingRollout):
+    """A batched rollout that records the batch of every pass without a gradient."""
+
+    def __init__(self, roll):
+        super().__init__(roll)
+        self.plain_batches = []
+
+    def __call__(self, delta):
+        if not (torch.is_grad_enabled() and delta.requires_grad):
+            self.plain_batches.append(int(delta.shape[0]) if delta.dim() == 3 else 1)
+        return super().__call__(delta)
+
+
+@pytest.mark.parametrize('trial_steps', [1, 3, 5])
+def test_trial_steps_set_the_rows_of_each_trial_batch(shipped, make_history, key_points,
+                                                      trial_steps):
+    # Each trial batch holds solver.trial_steps candidates (batch rows); with
+    # fewer, each pass is shorter and the solve still brings the cost down.
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.2, 0.25])
+    counting = BatchSizes(roll)
+    cfg = GN.with_solver(max_iterations=3, secant_steps=0, trial_steps=trial_steps)
+    result = solve(counting, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
+    assert counting.plain_batches, 'no trial pass'
+    assert max(counting.plain_batches) == trial_steps
+    assert result.cost_final < 0.2 * result.cost_initial
+
+
+def test_trial_steps_must_be_one_three_or_five():
+    from hmp_ros.optim.config import ConfigError
+    for bad in (0, 2, 4, 6, True, 'five'):
+        with pytest.raises(ConfigError, match='trial_steps'):
+            OptimizationConfig.from_dict({'solver': {'trial_steps': bad}})
+    assert OptimizationConfig.from_dict({'solver': {'trial_steps': 3}}).solver.trial_steps == 3

@@ -1,0 +1,1 @@
+"""Optional native (C) kernels, built at first use; see :mod:`.build`."""
