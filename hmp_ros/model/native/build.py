@@ -8,6 +8,8 @@ loaded with :mod:`ctypes`, which releases the GIL during each call.
 Nothing here is required: without a compiler, with ``HMP_NO_NATIVE=1`` in the
 environment, or when the build fails, :func:`load` returns None with the
 reason in :func:`unavailable_reason`, and callers keep their torch path.
+``HMP_NATIVE_PORTABLE=1`` builds without ``-march=native`` (the kernels'
+plain C path on x86), e.g. for a cache folder shared by different machines.
 """
 
 from __future__ import annotations
@@ -57,7 +59,8 @@ def _build(source: Path, compiler: str) -> Tuple[Optional[Path], str]:
     """The cached library of ``source``, built now if missing: (path, '') or (None, why)."""
     text = source.read_bytes()
     errors = []
-    for flags in FLAG_SETS:
+    portable = os.environ.get('HMP_NATIVE_PORTABLE', '') not in ('', '0')
+    for flags in FLAG_SETS[-1:] if portable else FLAG_SETS:
         key = hashlib.sha256(b'\0'.join([text, compiler.encode(), _version(compiler).encode(),
                                          ' '.join(flags).encode(), platform.machine().encode(),
                                          platform.node().encode()])).hexdigest()[:16]

@@ -158,3 +158,33 @@ def test_the_shipped_model_rolls_out_the_same(make_windows):
             decoder.native = native
     assert float((got - expected).abs().max()) <= 1e-4
     assert float((got - expected).abs().max()) > 0      # two paths, not one twice
+
+
+def test_the_portable_build_computes_the_same(tiny_network, make_windows, tmp_path, monkeypatch):
+    # Without -march=native the kernel's plain C path runs (no AVX2 on x86-64's
+    # baseline); it must give the same values and gradients as the torch loops.
+    monkeypatch.setenv('HMP_NATIVE_PORTABLE', '1')
+    monkeypatch.setenv('HMP_NATIVE_CACHE', str(tmp_path / 'cache'))
+    monkeypatch.delenv('HMP_NO_NATIVE', raising=False)
+    build.forget()
+    try:
+        net = tiny_network(hidden=24, layers=3, velocity_skip=True).float()
+        history = torch.as_tensor(make_windows(3, 30, seed=9))
+        with torch.no_grad():
+            velocities, hidden = net.encode(history)
+        weights = torch.randn(3, 9, 66, generator=torch.Generator().manual_seed(6))
+        found = []
+        for native in (True, False):
+            decoder = FusedDecoder(net, native=native)
+            if native:
+                _native_or_skip(decoder)
+            delta = (0.01 * torch.randn(3, 9, 66, generator=torch.Generator().manual_seed(7))
+                     ).requires_grad_(True)
+            states = decoder.decode(history[:, -1], velocities[:, -1], hidden, 9, delta)
+            (states * weights).sum().backward()
+            found.append((states.detach(), delta.grad))
+        assert torch.allclose(found[0][0], found[1][0], atol=1e-5)
+        assert torch.allclose(found[0][1], found[1][1], atol=1e-4 * float(found[1][1].abs().max()))
+        assert len(list((tmp_path / 'cache').glob('gru_rollout-*.so'))) == 1
+    finally:
+        build.forget()
