@@ -174,7 +174,14 @@ solver:
   # step, its half and quarter, and the step damped 1e3 and 1e6 times more; 3: the
   # step, its half, and the step damped 1e3 times more; 1: the damped step alone.
   # Each is a batch row, and with the native rollout (hmp_ros/model/native) a row
-  # costs its share of the pass.
+  # costs its share of the pass. By the work a cycle does (machine-independent,
+  # docs/results/bench/convergence/trial_steps_2026-12-18): cost_ratio 2.31
+  # against 2.95 with carried rows, 1.58 against 1.71 with an exact step a cycle;
+  # side by side at 30 Hz, 25 ms a solve (docs/results/bench/native_rollout):
+  # cycles p50 59.4 against 68.9 ms on a 2-core AMD EPYC VM, cost_ratio 3.26
+  # against 3.23. But from a cold start 5 converge further per iteration (a walking
+  # wrist goal, 3 iterations: 3 % of the initial cost left against 6 %), and the
+  # paper's experiments were run with 5, so 5 stays the default.
   trial_steps: 5
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):

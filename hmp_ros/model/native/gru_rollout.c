@@ -25,6 +25,9 @@
 
 #define PANEL 16     /* outputs per packed panel */
 #define MAX_ROWS 6   /* batch rows per pass over a panel (registers) */
+/* Rows per pass over the weights: two, each with split accumulators, ran
+ * faster on the reference 2-core VM than up to six with one chain each (a
+ * step's six 768 x 256 products at 5 rows: 477 against 621 us). */
 #ifndef ROWS_PER_PASS
 #define ROWS_PER_PASS 2
 #endif
@@ -63,11 +66,13 @@ static inline void panel_rows(const float *panels, const float *bias, int n_out,
 #ifdef HMP_AVX2
         /* Each accumulator is a chain of dependent FMAs; with few rows the
          * chains are split over `split` interleaved k (summed at the end) so
-         * that enough are in flight to hide the FMA latency. */
-        enum { SPLIT = 4 };
+         * that enough are in flight to hide the FMA latency. One split for
+         * one and two rows: a row's sums are then formed in the same order
+         * whatever else is in its batch, so its result is the same bits. */
+        enum { SPLIT = 2 };
         __m256 acc[MAX_ROWS][2];
         __m256 part[2][SPLIT - 1][2];
-        int split = rows == 1 ? 4 : rows == 2 ? 2 : 1;
+        int split = rows <= 2 ? 2 : 1;
         for (int b = 0; b < rows; ++b) {
             acc[b][0] = _mm256_setzero_ps();
             acc[b][1] = _mm256_setzero_ps();

@@ -188,3 +188,20 @@ def test_the_portable_build_computes_the_same(tiny_network, make_windows, tmp_pa
         assert len(list((tmp_path / 'cache').glob('gru_rollout-*.so'))) == 1
     finally:
         build.forget()
+
+
+def test_a_row_is_the_same_whatever_else_is_in_its_batch(tiny_network, make_windows):
+    # The solver compares rows computed in different batches (a trial alone, or
+    # beside others): the kernel forms each row's sums in one order, so a row
+    # rolled out alone and inside a batch of five is the same bits.
+    net = tiny_network(hidden=32, layers=3, velocity_skip=True).float()
+    history = torch.as_tensor(make_windows(1, 30, seed=10))
+    with torch.no_grad():
+        velocities, hidden = net.encode(history)
+    decoder = FusedDecoder(net)
+    _native_or_skip(decoder)
+    delta = 0.01 * torch.randn(5, 10, 66, generator=torch.Generator().manual_seed(8))
+    batch = decoder.decode(history[:, -1], velocities[:, -1], hidden, 10, delta)
+    for i in range(5):
+        alone = decoder.decode(history[:, -1], velocities[:, -1], hidden, 10, delta[i:i + 1])
+        assert torch.equal(alone[0], batch[i])
