@@ -164,10 +164,11 @@ static void panel_product(const float *panels, const float *bias, int n_out, int
 #ifdef HMP_AVX2
 /* exp(x) for float lanes: x = n ln2 + r, |r| <= ln2 / 2, exp(r) by its Taylor
  * series to r^7 (truncation below 2e-8 relative), times 2^n by the exponent
- * bits; x is clamped to where floats hold exp(x). */
+ * bits; x is clamped to where floats hold exp(x) (a NaN stays NaN). */
 static inline __m256 exp_lanes(__m256 x)
 {
-    x = _mm256_min_ps(_mm256_max_ps(x, _mm256_set1_ps(-87.0f)), _mm256_set1_ps(88.0f));
+    /* x second: max/min return their second operand for a NaN, so NaN stays NaN */
+    x = _mm256_min_ps(_mm256_set1_ps(88.0f), _mm256_max_ps(_mm256_set1_ps(-87.0f), x));
     __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
                                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
     /* r = x - n ln2, ln2 split in two for precision */

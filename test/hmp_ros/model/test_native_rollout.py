@@ -205,3 +205,26 @@ def test_a_row_is_the_same_whatever_else_is_in_its_batch(tiny_network, make_wind
     for i in range(5):
         alone = decoder.decode(history[:, -1], velocities[:, -1], hidden, 10, delta[i:i + 1])
         assert torch.equal(alone[0], batch[i])
+
+
+def test_a_non_finite_delta_gives_non_finite_states_as_the_torch_loop_does(tiny_network,
+                                                                           make_windows):
+    # The solver falls back on non-finite rollouts: the kernel must not hide a
+    # NaN (its exp clamps its argument, which must keep a NaN a NaN).
+    net = tiny_network(hidden=16, layers=2, velocity_skip=True).float()
+    history = torch.as_tensor(make_windows(1, 30, seed=11))
+    with torch.no_grad():
+        velocities, hidden = net.encode(history)
+    delta = torch.zeros(2, 6, 66)
+    delta[1, 2, 7] = float('nan')
+    found = []
+    for native in (True, False):
+        decoder = FusedDecoder(net, native=native)
+        if native:
+            _native_or_skip(decoder)
+        found.append(decoder.decode(history[:, -1], velocities[:, -1], hidden, 6, delta))
+    for states in found:
+        assert bool(torch.isfinite(states[0]).all())
+        assert bool(torch.isfinite(states[1, :2]).all())
+        assert not bool(torch.isfinite(states[1, 3:]).any())
+    assert torch.equal(torch.isfinite(found[0]), torch.isfinite(found[1]))
