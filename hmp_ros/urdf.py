@@ -21,19 +21,29 @@ _BONE_RADIUS = 0.03
 _JOINT_RADIUS = 0.045
 
 
+# Below this (metres), a coordinate is rounding noise of the retargeting
+# (1e-23 and the like, which differ between CPUs and maths libraries), written as 0.
+_NOISE = 1e-12
+
+
+def _clean(v: float) -> float:
+    return 0.0 if abs(v) < _NOISE else v
+
+
 def _fmt(values: Sequence[float]) -> str:
-    return ' '.join(f'{v:.6g}' for v in values)
+    return ' '.join(f'{_clean(v):.6g}' for v in values)
 
 
 def _bone_visual(offset: Sequence[float]) -> str:
     """A cylinder from the link origin to ``offset`` (its child joint)."""
-    x, y, z = offset
+    x, y, z = (_clean(float(v)) for v in offset)
     length = math.sqrt(x * x + y * y + z * z)
     if length < 1e-6:
         return ''
-    # URDF cylinders lie along local z: tilt z onto the bone direction.
+    # URDF cylinders lie along local z: tilt z onto the bone direction. A bone
+    # along z has no direction in x-y: its yaw is 0, not the angle of noise.
     pitch = math.acos(max(-1.0, min(1.0, z / length)))
-    yaw = math.atan2(y, x)
+    yaw = math.atan2(y, x) if math.hypot(x, y) > 1e-9 * length else 0.0
     return (f'    <visual><origin xyz="{_fmt((x / 2, y / 2, z / 2))}" rpy="0 {pitch:.6g} {yaw:.6g}"/>'
             f'<geometry><cylinder radius="{_BONE_RADIUS}" length="{length:.6g}"/></geometry>'
             f'<material name="skin"/></visual>\n')
