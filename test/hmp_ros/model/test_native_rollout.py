@@ -17,15 +17,36 @@ def _native_or_skip(decoder):
     return decoder.native
 
 
+def _encoded(net, make_windows, batch, seed):
+    """(history, velocities, hidden) of ``batch`` synthetic windows, float32."""
+    history = torch.as_tensor(make_windows(batch, 30, seed=seed))
+    with torch.no_grad():
+        velocities, hidden = net.encode(history)
+    return history, velocities, hidden
+
+
+def _states_and_gradients(net, native, encoded, horizon, seed):
+    """States and d(weighted sum)/d delta of one rollout, native or torch loops."""
+    history, velocities, hidden = encoded
+    batch = history.shape[0]
+    decoder = FusedDecoder(net, native=native)
+    if native:
+        _native_or_skip(decoder)
+    weights = torch.randn(batch, horizon, 66, generator=torch.Generator().manual_seed(seed))
+    delta = (0.01 * torch.randn(batch, horizon, 66, generator=torch.Generator().manual_seed(seed + 1))
+             ).requires_grad_(True)
+    states = decoder.decode(history[:, -1], velocities[:, -1], hidden, horizon, delta)
+    (states * weights).sum().backward()
+    return states.detach(), delta.grad
+
+
 @pytest.mark.parametrize('velocity_skip,persists', [(False, True), (True, True), (True, False)])
-@pytest.mark.parametrize('batch', [1, 5, 8])     # 8: two passes over each panel (6 + 2 rows)
+@pytest.mark.parametrize('batch', [1, 5, 8])     # passes of two rows: 5 ends on one alone
 def test_native_rollout_equals_the_torch_loop(tiny_network, make_windows, velocity_skip, persists,
                                               batch):
     net = tiny_network(hidden=40, layers=3, velocity_skip=velocity_skip).float()
     net.delta_persists = persists
-    history = torch.as_tensor(make_windows(batch, 30, seed=6))
-    with torch.no_grad():
-        velocities, hidden = net.encode(history)
+    history, velocities, hidden = _encoded(net, make_windows, batch, 6)
     native = FusedDecoder(net)
     _native_or_skip(native)
     plain = FusedDecoder(net, native=False)
@@ -42,40 +63,14 @@ def test_native_rollout_equals_the_torch_loop(tiny_network, make_windows, veloci
     assert float((moved - got).abs().max()) > 1e-3
 
 
-def test_one_history_broadcast_over_a_batch_of_delta(tiny_network, make_windows):
-    net = tiny_network(hidden=24, layers=2).float()
-    history = torch.as_tensor(make_windows(1, 30, seed=2))
-    with torch.no_grad():
-        velocities, hidden = net.encode(history)
-    native = FusedDecoder(net)
-    _native_or_skip(native)
-    delta = 0.01 * torch.randn(4, 10, 66, generator=torch.Generator().manual_seed(3))
-    batch = native.decode(history[:, -1], velocities[:, -1], hidden, 10, delta)
-    for i in range(4):
-        one = native.decode(history[:, -1], velocities[:, -1], hidden, 10, delta[i:i + 1])
-        assert torch.allclose(batch[i], one[0], atol=1e-6)
-
-
 @pytest.mark.parametrize('velocity_skip,persists', [(False, True), (True, True), (True, False)])
 @pytest.mark.parametrize('batch', [1, 4, 7])
 def test_native_gradients_equal_the_torch_loop(tiny_network, make_windows, velocity_skip, persists,
                                                batch):
     net = tiny_network(hidden=40, layers=3, velocity_skip=velocity_skip).float()
     net.delta_persists = persists
-    history = torch.as_tensor(make_windows(batch, 30, seed=7))
-    with torch.no_grad():
-        velocities, hidden = net.encode(history)
-    weights = torch.randn(batch, 11, 66, generator=torch.Generator().manual_seed(4))
-    found = []
-    for native in (True, False):
-        decoder = FusedDecoder(net, native=native)
-        if native:
-            _native_or_skip(decoder)
-        delta = (0.01 * torch.randn(batch, 11, 66, generator=torch.Generator().manual_seed(5))
-                 ).requires_grad_(True)
-        states = decoder.decode(history[:, -1], velocities[:, -1], hidden, 11, delta)
-        (states * weights).sum().backward()
-        found.append((states.detach(), delta.grad))
+    encoded = _encoded(net, make_windows, batch, 7)
+    found = [_states_and_gradients(net, native, encoded, 11, 4) for native in (True, False)]
     (s_native, g_native), (s_torch, g_torch) = found
     assert float((s_native - s_torch).abs().max()) <= 1e-5 * max(1.0, float(s_torch.abs().max()))
     scale = float(g_torch.abs().max())
@@ -105,9 +100,8 @@ def test_a_failed_build_falls_back_with_its_reason(tiny_network, make_windows, t
         decoder = FusedDecoder(net)
         assert decoder.native is None
         assert 'no such target' in build.unavailable_reason('gru_rollout')
-        history = torch.as_tensor(make_windows(1, 30, seed=5))
+        history, velocities, hidden = _encoded(net, make_windows, 1, 5)
         with torch.no_grad():
-            velocities, hidden = net.encode(history)
             expected = net.decode(history[:, -1], velocities[:, -1], hidden, 6)
         got = decoder.decode(history[:, -1], velocities[:, -1], hidden, 6)
         assert torch.allclose(got, expected, atol=1e-5)
@@ -169,20 +163,8 @@ def test_the_portable_build_computes_the_same(tiny_network, make_windows, tmp_pa
     build.forget()
     try:
         net = tiny_network(hidden=24, layers=3, velocity_skip=True).float()
-        history = torch.as_tensor(make_windows(3, 30, seed=9))
-        with torch.no_grad():
-            velocities, hidden = net.encode(history)
-        weights = torch.randn(3, 9, 66, generator=torch.Generator().manual_seed(6))
-        found = []
-        for native in (True, False):
-            decoder = FusedDecoder(net, native=native)
-            if native:
-                _native_or_skip(decoder)
-            delta = (0.01 * torch.randn(3, 9, 66, generator=torch.Generator().manual_seed(7))
-                     ).requires_grad_(True)
-            states = decoder.decode(history[:, -1], velocities[:, -1], hidden, 9, delta)
-            (states * weights).sum().backward()
-            found.append((states.detach(), delta.grad))
+        encoded = _encoded(net, make_windows, 3, 9)
+        found = [_states_and_gradients(net, native, encoded, 9, 6) for native in (True, False)]
         assert torch.allclose(found[0][0], found[1][0], atol=1e-5)
         assert torch.allclose(found[0][1], found[1][1], atol=1e-4 * float(found[1][1].abs().max()))
         assert len(list((tmp_path / 'cache').glob('gru_rollout-*.so'))) == 1
@@ -193,11 +175,10 @@ def test_the_portable_build_computes_the_same(tiny_network, make_windows, tmp_pa
 def test_a_row_is_the_same_whatever_else_is_in_its_batch(tiny_network, make_windows):
     # The solver compares rows computed in different batches (a trial alone, or
     # beside others): the kernel forms each row's sums in one order, so a row
-    # rolled out alone and inside a batch of five is the same bits.
+    # rolled out alone and inside a batch of five (one history broadcast over
+    # the batch of delta) is the same bits.
     net = tiny_network(hidden=32, layers=3, velocity_skip=True).float()
-    history = torch.as_tensor(make_windows(1, 30, seed=10))
-    with torch.no_grad():
-        velocities, hidden = net.encode(history)
+    history, velocities, hidden = _encoded(net, make_windows, 1, 10)
     decoder = FusedDecoder(net)
     _native_or_skip(decoder)
     delta = 0.01 * torch.randn(5, 10, 66, generator=torch.Generator().manual_seed(8))
@@ -212,9 +193,7 @@ def test_a_non_finite_delta_gives_non_finite_states_as_the_torch_loop_does(tiny_
     # The solver falls back on non-finite rollouts: the kernel must not hide a
     # NaN (its exp clamps its argument, which must keep a NaN a NaN).
     net = tiny_network(hidden=16, layers=2, velocity_skip=True).float()
-    history = torch.as_tensor(make_windows(1, 30, seed=11))
-    with torch.no_grad():
-        velocities, hidden = net.encode(history)
+    history, velocities, hidden = _encoded(net, make_windows, 1, 11)
     delta = torch.zeros(2, 6, 66)
     delta[1, 2, 7] = float('nan')
     found = []
