@@ -81,9 +81,12 @@ def test_burst_of_malformed_messages_then_a_gap_then_correct_predictions(walk, p
     rng = np.random.default_rng(0)
     burst = malformed_joint_states(1000, walk, rng, time.time_ns())
     t0 = time.monotonic()
-    for i, msg in enumerate(burst):                      # about 1 kHz
+    # About 500 Hz, 17 times a tracker's rate: at 1 kHz a slower CPU's node
+    # could not take every message off the middleware's queue, and the count
+    # below would measure the machine, not the checks.
+    for i, msg in enumerate(burst):
         probe.states_pub.publish(msg)
-        time.sleep(max(0.0, t0 + (i + 1) / 1000 - time.monotonic()))
+        time.sleep(max(0.0, t0 + (i + 1) / 500 - time.monotonic()))
     time.sleep(3.0)                                      # the tracker goes silent
     sent = probe.play(walk[:120])
     time.sleep(1.0)
@@ -114,8 +117,8 @@ def test_burst_of_malformed_messages_then_a_gap_then_correct_predictions(walk, p
 
     diag = latest_diagnostics(probe)
     # Nine in ten of the burst fail at the adapter or the frame check (the tenth, a
-    # 1 km jump, at the speed check). At 1 kHz the middleware's queue (100 deep, a
-    # cycle's worth) may drop a few before the node sees them.
+    # 1 km jump, at the speed check). At 500 Hz the middleware's queue (100 deep, a
+    # cycle's worth) may still drop a few before the node sees them.
     assert int(diag['invalid_messages']) + int(diag['rejected_joint_states']) >= 850
 
 
