@@ -586,7 +586,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
     def trial_steps(model: _Linearisation, damping: float) -> List[torch.Tensor]:
         d = _step(prior, model, damping, config.max_robot_step)
-        if not batched_trials or config.trial_steps == 1:
+        if not batched_trials:
             return [d]
         scales, dampings = TRIAL_SETS[config.trial_steps]
         return [s * d for s in scales] + \
@@ -747,7 +747,7 @@ TRIAL_DAMPING = (1e3, 1e6)
 # solver.trial_steps -> (scales of the damped step, further dampings) of a trial batch.
 # Each candidate is a batch row, and with the native rollout a row costs about
 # its share of a pass (hmp_ros/model/native), so fewer rows are a shorter pass.
-TRIAL_SETS = {5: (TRIAL_SCALES, TRIAL_DAMPING), 3: ((1.0, 0.5), (1e3,))}
+TRIAL_SETS = {5: (TRIAL_SCALES, TRIAL_DAMPING), 3: ((1.0, 0.5), (1e3,)), 1: ((1.0,), ())}
 
 
 def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) -> list:

@@ -58,10 +58,11 @@ def _version(compiler: str) -> str:
 def _build(source: Path, compiler: str) -> Tuple[Optional[Path], str]:
     """The cached library of ``source``, built now if missing: (path, '') or (None, why)."""
     text = source.read_bytes()
+    version = _version(compiler)
     errors = []
     portable = os.environ.get('HMP_NATIVE_PORTABLE', '') not in ('', '0')
     for flags in FLAG_SETS[-1:] if portable else FLAG_SETS:
-        key = hashlib.sha256(b'\0'.join([text, compiler.encode(), _version(compiler).encode(),
+        key = hashlib.sha256(b'\0'.join([text, compiler.encode(), version.encode(),
                                          ' '.join(flags).encode(), platform.machine().encode(),
                                          platform.node().encode()])).hexdigest()[:16]
         target = cache_dir() / f'{source.stem}-{key}.so'

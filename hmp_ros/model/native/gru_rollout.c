@@ -385,7 +385,6 @@ int hmp_rollout_backward(int batch, int horizon, int layers, int n_h, int dim,
             grad_delta[at] = gu;
             carry_s[i] = gs;           /* g_s, until carry_s is formed below */
             g_v[i] = skip_v ? gu + carry_v[i] : gu;
-            carry_u[i] = gu;           /* g_u, read below with skip_u */
         }
         if (k == 0)
             break;
@@ -427,10 +426,8 @@ int hmp_rollout_backward(int batch, int horizon, int layers, int n_h, int dim,
         for (size_t i = 0; i < bd; ++i) {
             size_t b = i / dim, d = i % dim;
             const float *gx = g_next + b * 2 * dim;
-            float gu = carry_u[i];
             carry_s[i] = carry_s[i] + gx[d];
             carry_u[i] = skip_u ? gx[dim + d] + g_v[i] : gx[dim + d];
-            (void)gu;
             carry_v[i] = g_v[i];
         }
     }

@@ -69,7 +69,7 @@ class NativeRollout:
         self.layers = int(decoder.layers)
         self.hidden = int(decoder.hidden)
         self.dim = int(decoder.w_out.shape[0])
-        self._keep = []                   # packed weights: the C side only holds pointers
+        self._keep = []                   # packed weights, biases: the C side holds pointers
         self._w_ih = _pointers([self._pack(w) for w in decoder.w_ih])
         self._w_hh = _pointers([self._pack(w) for w in decoder.w_hh])
         self._b_ih = _pointers([self._held(b) for b in decoder.b_ih])
@@ -98,7 +98,7 @@ class NativeRollout:
         return t
 
     def _pack(self, w: torch.Tensor) -> torch.Tensor:
-        w = self._held(w)
+        w = w.detach().to(torch.float32).contiguous()     # read only while packing
         n_out, n_in = w.shape
         out = torch.empty(((n_out + 15) // 16) * 16 * n_in, dtype=torch.float32)
         self._lib.hmp_pack_panels(_ptr(w), n_out, n_in, _ptr(out))
