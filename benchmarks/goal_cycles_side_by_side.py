@@ -154,14 +154,13 @@ def main(argv=None) -> int:
                     args.model or models_path('hmp_default.safetensors'),
                     start=start_named(str(overrides.pop('start'))))
             # native=false: the same weights with the torch rollout loop only
-            # (hmp_ros.model.native off), to set the C kernel beside it.
-            if 'native' in overrides:
-                native = overrides.pop('native')
+            # (hmp_ros.model.native off), to set the C kernel beside it; native=true
+            # is the default predictor, and shares its references.
+            if not overrides.pop('native', True):
                 if name not in predictors:
                     predictors[name] = MotionPredictor.from_checkpoint(
                         args.model or models_path('hmp_default.safetensors'))
-                if not native:
-                    predictors[name].decoder.native = None
+                predictors[name].decoder.native = None
             # Keys of OptimizationConfig itself (off_limb_control, ...) change the
             # problem, so that set-up gets its own references below.
             top = {k: overrides.pop(k) for k in list(overrides) if k in TOP_LEVEL_KEYS}
