@@ -40,7 +40,6 @@ from . import state as state_layout
 from .model.predictor import PreparedRollout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
 from .optim.config import OptimizationConfig
-from .optim.gauss_newton import ROBOT_BLOCK_SHARE
 from .optim.problem import HumanTask, MotionProblem, RobotTask, observed_base_travel
 from .optim.solver import WarmStart
 from .robot.model import RobotModel
@@ -49,9 +48,12 @@ from .skeleton import STATE_DIM
 DEFAULT_PLAN_HORIZON = 60      # frames at the model rate (2 s at 30 Hz)
 DEFAULT_STATE_TIMEOUT = 0.5    # s: older robot states are not planned from
 PLANAR_JOINTS = ('base_x', 'base_y', 'base_yaw')
-# Person-first planning: the person's solve gets this share of the cycle's budget,
-# the robot's the share of what is left that a joint solve's robot block gets.
+# Person-first planning: the person's solve gets this share of the solves' budget,
+# the robot's solve all that is left.
 PERSON_BUDGET_SHARE = 0.6
+# The least share of a plan's budget left to the solves when the prediction
+# took more (the solve needs its first linearisation to plan at all).
+MIN_SOLVE_SHARE = 0.25
 
 
 class PlannerNotReady(RuntimeError):
@@ -80,6 +82,8 @@ class RobotPlan:
     solve_time: float                # s
     predict_time: float              # s
     warm_started: bool
+    # the robot solve's summary (SolveResult.summary), with 'budget': the
+    # seconds that solve was given (None: no limit)
     solver: Dict[str, Any] = field(default_factory=dict)
     reason: str = ''
 
@@ -203,7 +207,9 @@ class JointPlanner:
              late_stamps: Sequence[int] = ()) -> RobotPlan:
         """Optimise the robot plan (and the person's delta) for this cycle.
 
-        ``budget``: seconds for the solve (default: the config's wall time).
+        ``budget``: seconds for the whole plan, the network's prediction and the
+        solves (default: the config's wall time; None: no limit). The solves
+        get what the prediction leaves, at least :data:`MIN_SOLVE_SHARE` of it.
         ``on_human(prediction, late)``: called with the person's prediction as
         soon as it is final, before the robot's solve when the person does not
         yield to the robot (``human_robot.human_share`` 0, the default: their
@@ -217,19 +223,26 @@ class JointPlanner:
         ok, why = self.ready(now_ns)
         if not ok:
             raise PlannerNotReady(why)
+        start = time.perf_counter()
         cycle = self._begin(now_ns, late_stamps)
-        config = self.config if budget is None else self.config.with_solver(wall_time=budget)
+        budget = self.config.solver.wall_time if budget is None else budget
+        if budget is not None:
+            # The plan's budget is the cycle's: the prediction's time comes off it.
+            budget = max(budget - (time.perf_counter() - start), MIN_SOLVE_SHARE * budget)
+        config = self.config.with_solver(wall_time=budget)
         init = self._warm_init(cycle)
         handed = None if on_human is None else (lambda human: on_human(human, cycle.late))
         if self.config.human_robot.human_share == 0:
-            human, result, solve_time, rows = self._plan_person_first(cycle, config, init,
-                                                                      handed)
+            human, result, solve_time, rows, robot_budget = self._plan_person_first(
+                cycle, config, init, handed)
         else:
             human, result, solve_time = self._plan_jointly(cycle, config, init)
-            rows = None
+            rows, robot_budget = None, config.solver.wall_time
             if handed is not None:
                 handed(human)
-        return self._finish(cycle, result, human, solve_time, init is not None, rows)
+        plan = self._finish(cycle, result, human, solve_time, init is not None, rows)
+        plan.solver['budget'] = robot_budget
+        return plan
 
     def _begin(self, now_ns: int, late_stamps: Sequence[int] = ()) -> '_Cycle':
         """The cycle's inputs, the network's own prediction over the plan horizon
@@ -329,7 +342,8 @@ class JointPlanner:
             on_human(human)
         delta = torch.zeros_like(cycle.network) if states is cycle.network else \
             human_result.variables['delta']
-        remaining = None if config.solver.wall_time is None else ROBOT_BLOCK_SHARE * max(
+        # The robot's solve is the plan's last work: it gets all that is left.
+        remaining = None if config.solver.wall_time is None else max(
             config.solver.wall_time - (time.perf_counter() - start), 0.0)
         robot_problem = self._problem(cycle, config.with_solver(wall_time=remaining)).block(
             human_states=states, human_key_points=points)
@@ -338,7 +352,7 @@ class JointPlanner:
         # The person's goal rows, for the next plan's warm start: (rows, linearised).
         rows = (human_result.goal_rows, human_result.linearisations > 0) \
             if human_result is not None and not human_result.failed else None
-        return human, result, time.perf_counter() - start, rows
+        return human, result, time.perf_counter() - start, rows, remaining
 
     def _plan_jointly(self, cycle: '_Cycle', config: OptimizationConfig,
                       init: Optional[Dict[str, torch.Tensor]]):

@@ -890,6 +890,9 @@ class PredictorNode(Node):
                 'plan_predict_time_ms': f'{plan.predict_time * 1e3:.2f}',
                 'plan_iterations': plan.solver.get('iterations', 0),
                 'plan_solver_status': plan.solver.get('status', ''),
+                # 'time_budget' with this budget: the plan is the best found, not converged
+                'plan_solve_budget_ms': '' if plan.solver.get('budget') is None
+                else f"{plan.solver['budget'] * 1e3:.2f}",
                 'plan_warm_started': plan.warm_started,
             })
             if plan.stopped or not plan.clear:

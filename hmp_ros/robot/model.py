@@ -21,6 +21,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 
+from hmp_ros.robot.chain import from_model as chain_kinematics
 from hmp_ros.scene.primitives import Box, Capsule, Cylinder, Primitive, Scene, Sphere, rpy_to_matrix
 
 
@@ -110,6 +111,8 @@ class RobotModel:
             if not model.existFrame(body.link, pin.FrameType.BODY):
                 raise ValueError(f'collision body of unknown link {body.link!r}')
         self._body_frame_ids = [model.getFrameId(b.link, pin.FrameType.BODY) for b in self.collision_bodies]
+        # Batched numpy kinematics where every joint is 1-dof along an axis (None: Pinocchio's loop).
+        self._chain = chain_kinematics(model, self.frame_ids)
 
     # ----------------------------------------------------------------- loading
     @classmethod
@@ -178,6 +181,16 @@ class RobotModel:
     def positions_and_jacobians(self, q) -> Tuple[np.ndarray, np.ndarray]:
         """Configurations (..., nq) -> frame positions (..., k, 3) and their
         translational Jacobians (..., k, 3, nq) in LOCAL_WORLD_ALIGNED."""
+        q = self._check_q(q)
+        if self._chain is None:
+            return self.pinocchio_positions_and_jacobians(q)
+        k = len(self.frame_ids)
+        pos, jac = self._chain.positions_and_jacobians(q.reshape(-1, self.nq))
+        return pos.reshape(q.shape[:-1] + (k, 3)), jac.reshape(q.shape[:-1] + (k, 3, self.nq))
+
+    def pinocchio_positions_and_jacobians(self, q) -> Tuple[np.ndarray, np.ndarray]:
+        """:meth:`positions_and_jacobians` by Pinocchio, one configuration at a time
+        (the reference of the batched kinematics, and the path for other joints)."""
         pin = self._pin
         q = self._check_q(q)
         flat = q.reshape(-1, self.nq)
@@ -200,6 +213,9 @@ class RobotModel:
         pin = self._pin
         q = self._check_q(q)
         flat = q.reshape(-1, self.nq)
+        if self._chain is not None:
+            pos, _ = self._chain.positions_and_jacobians(flat, jacobians=False)
+            return pos.reshape(q.shape[:-1] + (len(self.frame_ids), 3))
         pos = np.empty((len(flat), len(self.frame_ids), 3))
         for t, qt in enumerate(flat):
             pin.framesForwardKinematics(self.model, self.data, qt)

@@ -13,7 +13,7 @@ from hmp_ros.online import OnlinePredictor
 from hmp_ros.optim.config import OptimizationConfig
 from hmp_ros.resources import config_path
 from hmp_ros.robot.model import RobotModel
-from hmp_ros.robot_plan import JointPlanner, PlannerNotReady
+from hmp_ros.robot_plan import MIN_SOLVE_SHARE, JointPlanner, PlannerNotReady
 from hmp_ros.sample_bags import shipped_walking_bags
 from hmp_ros.scene import Scene, Sphere
 from hmp_ros.skeleton import KEY_POINT_INDEX
@@ -62,6 +62,23 @@ def test_plan_starts_at_the_robot_and_steps_at_the_model_rate(recording):
     # a stale robot state is not planned from
     with pytest.raises(PlannerNotReady, match='old'):
         planner.plan(now + 10**9)
+
+
+def test_the_budget_covers_the_whole_plan_and_the_robot_gets_what_is_left(recording):
+    """A plan's budget is the cycle's: the network's prediction comes off it, and
+    the robot's solve (the plan's last work) gets all that is left, not a share."""
+    planner = planner_for(recording)
+    now = feed(planner, recording, 40)
+    planner.set_goal([3.0, 1.0])
+    planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
+    plan = planner.plan(now, 1.0)
+    robot_budget = plan.solver['budget']
+    assert robot_budget <= 1.0 - plan.predict_time
+    assert robot_budget > 0.5          # the person has no goal: nothing else used it
+    # A budget the prediction alone overruns still leaves the solve its floor.
+    tight = planner.plan(now, 1e-4)
+    assert 0.0 <= tight.solver['budget'] <= MIN_SOLVE_SHARE * 1e-4
+    assert planner.plan(now, None).solver['budget'] is None     # the config's: no limit
 
 
 def test_falls_back_to_a_stopping_plan(recording):
