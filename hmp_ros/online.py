@@ -732,12 +732,15 @@ class OnlinePredictor:
         ends, histories = [], []
         for person, end in wanted:
             try:
-                histories.append(state_layout.urdf_to_expmap(self.history_at(int(end), person),
-                                                             time_axis=0))
+                histories.append(self.history_at(int(end), person))
                 ends.append((person, int(end)))
             except NotReadyError:   # trimmed from the buffer meanwhile
                 continue
-        return ends, (np.stack(histories) if histories else None)
+        if not histories:
+            return ends, None
+        # One conversion for the whole batch: per person it cost about 2.7 ms (8 people:
+        # a quarter of a batched cycle), and every element is converted on its own.
+        return ends, state_layout.urdf_to_expmap(np.stack(histories), time_axis=1)
 
     def late_deltas(self, ends: Sequence[Tuple[str, int]]) -> List[Optional[np.ndarray]]:
         """The delta (horizon, 66) each late answer for (person, end stamp) carries,
