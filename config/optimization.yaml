@@ -183,6 +183,11 @@ solver:
   # wrist goal, 3 iterations: 3 % of the initial cost left against 6 %), and the
   # paper's experiments were run with 5, so 5 stays the default.
   trial_steps: 5
+  # The same for a model of carried goal rows (solver.carried_cycles): its step and
+  # secant steps. A carried cycle starts from the last solution, where the cold
+  # start's case for 5 does not hold; 3 converges further per cycle there
+  # (cost_ratio 2.31 against 2.95, above) in a pass of 3 rows instead of 5.
+  carried_trial_steps: 3
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

@@ -117,6 +117,8 @@ class SolverConfig:
                                             # trial batch; 5 = the step, its half and quarter, and
                                             # the step damped 1e3 and 1e6 times more; 3 = the step,
                                             # its half, damped 1e3 times more; 1 = the step alone
+    carried_trial_steps: int = 3            # the same for the trials of a model of carried goal
+                                            # rows (its step and secant steps): 5, 3 or 1
 
     def carries_goal_rows(self) -> bool:
         """Whether an online goal-only solve starts from carried goal rows.
@@ -387,7 +389,7 @@ def _check(cls, name, value, key):
             if value not in CARRIED_FIRST_TRIALS:
                 raise ConfigError(f'{key} must be one of {CARRIED_FIRST_TRIALS}, got {value!r}')
             return value
-        if name == 'trial_steps':
+        if name in ('trial_steps', 'carried_trial_steps'):
             if isinstance(value, bool) or value not in TRIAL_STEP_COUNTS:
                 raise ConfigError(f'{key} must be one of {TRIAL_STEP_COUNTS}, got {value!r}')
             return int(value)

@@ -584,23 +584,26 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
     batched_trials = layout.nx == 0 and problem.human is not None and problem.human.batched
 
-    def trial_steps(model: _Linearisation, damping: float) -> List[torch.Tensor]:
+    def trial_steps(model: _Linearisation, damping: float, carried: bool = False
+                    ) -> List[torch.Tensor]:
         d = _step(prior, model, damping, config.max_robot_step)
         if not batched_trials:
             return [d]
-        scales, dampings = TRIAL_SETS[config.trial_steps]
+        scales, dampings = TRIAL_SETS[config.carried_trial_steps if carried
+                                      else config.trial_steps]
         return [s * d for s in scales] + \
             [_step(prior, model, damping * m, config.max_robot_step) for m in dampings]
 
-    def evaluate(v0: torch.Tensor, model: _Linearisation, damping: float
+    def evaluate(v0: torch.Tensor, model: _Linearisation, damping: float, carried: bool = False
                  ) -> Tuple[torch.Tensor, torch.Tensor, Evaluation, float]:
         """The best of the trial steps from ``v0`` (:data:`TRIAL_SCALES` of the
         damped step, and the same step damped :data:`TRIAL_DAMPING` times more)
         in one batched rollout, or the damped step alone:
-        (point, step taken, evaluation, cost)."""
+        (point, step taken, evaluation, cost). ``carried``: a model of carried
+        goal rows (``solver.carried_trial_steps`` candidates)."""
         nonlocal t_eval, evaluations
         t0 = time.perf_counter()
-        steps = trial_steps(model, damping)
+        steps = trial_steps(model, damping, carried)
         d = steps[0]
         with torch.no_grad():
             if len(steps) == 1:
@@ -634,7 +637,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
             if from_carried and speculated is not None and batched_trials:
                 lin, speculative = _speculative_carried_step(
                     problem, layout, prior, v, carried, speculated,
-                    lambda model: trial_steps(model, mu), dtype)
+                    lambda model: trial_steps(model, mu, carried=True), dtype)
                 t_eval = time.perf_counter() - t0
                 carried = None
             elif from_carried:
@@ -672,7 +675,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 if evaluations >= max_evals or (over_budget(t_eval) and not first):
                     waited = from_carried and evaluations < max_evals
                     break
-                trial, d, ev, value = evaluate(v, lin, mu)
+                trial, d, ev, value = evaluate(v, lin, mu, from_carried)
                 if math.isfinite(value) and value < lin.cost:
                     accepted = True
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
@@ -700,7 +703,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                     model = _model_at(problem, layout, prior, model_rows, best_ev, best_v)
                     if model is None:
                         break
-                    trial, step, ev, value = evaluate(v, model, mu)
+                    trial, step, ev, value = evaluate(v, model, mu, from_carried)
                     if not (math.isfinite(value) and value < best_cost):
                         break
                     small = best_cost - value <= config.tolerance_cost * max(best_cost, 1e-12)
@@ -842,7 +845,10 @@ def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
     """
     if not human.batched:
         return human.batch_rollout(batch)
-    need_reference = human.reference_states is None
+    # A blending rollout (OffLimbFromNetwork) adds and stores its own zero row; one
+    # more here would roll the same row out twice.
+    need_reference = human.reference_states is None \
+        and not getattr(human.rollout, 'stores_reference', False)
     need_companions = human.companion_deltas is not None and human.companion_states is None \
         and hasattr(human.rollout, 'rollout_with_companions')
     if not (need_reference or need_companions):
@@ -855,9 +861,6 @@ def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
         human.companion_states = companions.detach().clone()
     else:
         states = human.batch_rollout(rows)
-    # A blending rollout (OffLimbFromNetwork) stores the network's own prediction
-    # itself; its row for delta = 0 is the blend's anchor, which may differ
-    # (standing_lower_body: held).
     if need_reference and human.reference_states is None:
         human.reference_states = states[reference_row].detach().clone()
     return states[:batch.shape[0]]

@@ -68,6 +68,11 @@ class OffLimbFromNetwork:
     computes them in the same batch (one zero row more) and stores them there.
     """
 
+    # The network's own prediction (the blend's anchor, which may differ from a
+    # blended row of delta = 0: standing_lower_body held) is stored by this
+    # rollout itself: callers add no zero row for it.
+    stores_reference = True
+
     def __init__(self, rollout, mask: torch.Tensor, task, batched: bool = False,
                  hold: Optional[torch.Tensor] = None):
         self.mask = _share(mask, 'mask')

@@ -582,7 +582,9 @@ def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, 
     cycles; prepare(), run after a cycle is out, refreshes them beforehand, so
     the next cycle takes its step from them instead of a backward pass."""
     def run(prepare):
-        cfg = config(max_iterations=1, secant_steps=0, carried_cycles=1)
+        # Five candidates after carried rows: their step then lowers the cost in
+        # every cycle here, so the counts are those of the rows' age alone.
+        cfg = config(max_iterations=1, secant_steps=0, carried_cycles=1, carried_trial_steps=5)
         online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
         fill(online, motion, 40)
         plain = online.step()

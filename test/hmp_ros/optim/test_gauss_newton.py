@@ -435,9 +435,31 @@ def test_trial_steps_set_the_rows_of_each_trial_batch(shipped, make_history, key
     assert result.cost_final < 0.2 * result.cost_initial
 
 
+@pytest.mark.parametrize('carried_steps', [1, 3, 5])
+def test_a_carried_model_takes_its_own_trial_batch(shipped, make_history, key_points,
+                                                   carried_steps):
+    # solver.carried_trial_steps candidates after carried goal rows, trial_steps
+    # after an exact linearisation.
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
+    cfg = GN.with_solver(max_iterations=1, secant_steps=0, trial_steps=5,
+                         carried_trial_steps=carried_steps, carried_probes=0)
+    exact = BatchSizes(roll)
+    first = solve(exact, kp, 30, goal, cfg, batched=True, dtype=torch.float32)
+    assert first.linearisations == 1 and exact.plain_batches[-1] == 5
+    carried = BatchSizes(roll)
+    task = HumanTask(carried, kp, 30, goal=goal + np.array([0.02, 0.0, 0.0]),
+                     goal_index=WRIST, batched=True)
+    result = MotionProblem(cfg, task, dtype=torch.float32).solve(first.variables,
+                                                                  goal_rows=first.goal_rows)
+    assert result.linearisations == 0 and carried.backward_passes == 0
+    assert carried.plain_batches[-1] == carried_steps        # the trial, after the start point
+    assert result.cost_final < result.cost_initial
+
+
 def test_trial_steps_must_be_one_three_or_five():
     from hmp_ros.optim.config import ConfigError
     for bad in (0, 2, 4, 6, True, 'five'):
-        with pytest.raises(ConfigError, match='trial_steps'):
-            OptimizationConfig.from_dict({'solver': {'trial_steps': bad}})
+        for key in ('trial_steps', 'carried_trial_steps'):
+            with pytest.raises(ConfigError, match=key):
+                OptimizationConfig.from_dict({'solver': {key: bad}})
     assert OptimizationConfig.from_dict({'solver': {'trial_steps': 3}}).solver.trial_steps == 3
