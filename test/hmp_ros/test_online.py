@@ -45,8 +45,12 @@ def network(checkpoint):
 
 def config(**solver):
     # wall_time is a safety net here, not a budget: rows are carried as under a
-    # tight one (exact_min_budget None), unless a test says otherwise.
-    budget = {'max_iterations': 25, 'wall_time': 3.0, 'exact_min_budget': None}
+    # tight one (exact_min_budget None), unless a test says otherwise. Five
+    # candidates after carried rows: with this tiny network's rows the carried
+    # step then lowers the cost, so the tests count the rows' mechanics, not
+    # the trials' luck (the default's 3 is measured on the shipped model).
+    budget = {'max_iterations': 25, 'wall_time': 3.0, 'exact_min_budget': None,
+              'carried_trial_steps': 5}
     budget.update(solver)
     return OptimizationConfig.default().with_solver(**budget)
 
@@ -582,9 +586,7 @@ def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, 
     cycles; prepare(), run after a cycle is out, refreshes them beforehand, so
     the next cycle takes its step from them instead of a backward pass."""
     def run(prepare):
-        # Five candidates after carried rows: their step then lowers the cost in
-        # every cycle here, so the counts are those of the rows' age alone.
-        cfg = config(max_iterations=1, secant_steps=0, carried_cycles=1, carried_trial_steps=5)
+        cfg = config(max_iterations=1, secant_steps=0, carried_cycles=1)
         online = OnlinePredictor(network, horizon=30, config=cfg, optimise=True)
         fill(online, motion, 40)
         plain = online.step()

@@ -265,12 +265,17 @@ def test_goal_rows_are_prepared_between_cycles(context, checkpoint, motion, tmp_
     # every other cycle's goal rows are due for a refresh, which the node runs
     # after publishing, in the rest of the tick (/diagnostics counts it).
     settings = yaml.safe_load(config_path('optimization.yaml').read_text())
-    # exact_min_budget null: rows are carried even with the node's 50 ms a solve.
+    # exact_min_budget null: rows are carried even with the node's 50 ms a solve;
+    # five candidates after them, so that the tiny network's carried step lowers
+    # the cost (as in test_online's config).
     settings['solver'].update(carried_cycles=1, max_iterations=1, secant_steps=0,
-                              exact_min_budget=None)
+                              exact_min_budget=None, carried_trial_steps=5)
     yaml_path = tmp_path / 'carried_1.yaml'
     yaml_path.write_text(yaml.safe_dump(settings))
-    with Running(context, checkpoint, horizon=15, rate_hz=10.0, optimise=True,
+    # 5 Hz: a 200 ms tick holds a cycle and its preparation on a slow CPU too (at
+    # 10 Hz a 2-core 2 GHz VM's 60 ms cycle left too little of the tick, so every
+    # preparation was skipped and each cycle linearised instead).
+    with Running(context, checkpoint, horizon=15, rate_hz=5.0, optimise=True,
                  config=str(yaml_path)) as run:
         goal = PointStamped()
         goal.header.frame_id = 'world'
