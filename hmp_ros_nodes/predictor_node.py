@@ -99,9 +99,11 @@ PLAN_PATH_TOPIC = '/robot/planned_path'
 PLAN_TRAJECTORY_TOPIC = '/robot/planned_trajectory'
 PLAN_MARKERS_TOPIC = '/robot/plan_markers'
 DIAGNOSTICS_TOPIC = '/diagnostics'
-# Share of a planning cycle the joint solve and the work before it may use
-# (see PredictorNode._plan_budget), and the least share left to the solve.
-PLAN_SHARE = 0.8
+# Share of a planning cycle the plan (the network's prediction and the solves)
+# and the work before it may use (see PredictorNode._plan_budget), and the least
+# share left to the plan. The rest of the period is the person's prediction
+# cycles': at 10 Hz and 30 Hz, 45 ms of every 100 leaves two of them room.
+PLAN_SHARE = 0.45
 PLAN_MIN_SHARE = 0.25
 # Messages of one subscription taken per cycle at most (see PredictorNode._drain).
 DRAIN_MOST = 500

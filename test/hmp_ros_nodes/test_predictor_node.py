@@ -272,11 +272,12 @@ def test_goal_rows_are_prepared_between_cycles(context, checkpoint, motion, tmp_
                               exact_min_budget=None, carried_trial_steps=5)
     yaml_path = tmp_path / 'carried_1.yaml'
     yaml_path.write_text(yaml.safe_dump(settings))
-    # 5 Hz: a 200 ms tick holds a cycle and its preparation on a slow CPU too (at
-    # 10 Hz a 2-core 2 GHz VM's 60 ms cycle left too little of the tick, so every
-    # preparation was skipped and each cycle linearised instead).
-    with Running(context, checkpoint, horizon=15, rate_hz=5.0, optimise=True,
-                 config=str(yaml_path)) as run:
+    # 5 Hz (the tick runs at the faster of rate_hz and plan_rate_hz): a 200 ms tick
+    # holds a cycle and its preparation on a slow CPU too (at 10 Hz a 2-core 2 GHz
+    # VM's 60-70 ms cycle left too little of the tick, so every preparation was
+    # skipped and each cycle linearised instead).
+    with Running(context, checkpoint, horizon=15, rate_hz=5.0, plan_rate_hz=5.0,
+                 optimise=True, config=str(yaml_path)) as run:
         goal = PointStamped()
         goal.header.frame_id = 'world'
         goal.point.x, goal.point.y, goal.point.z = 0.4, -0.5, 1.3
