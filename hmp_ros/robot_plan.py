@@ -82,8 +82,9 @@ class RobotPlan:
     solve_time: float                # s
     predict_time: float              # s
     warm_started: bool
-    # the robot solve's summary (SolveResult.summary), with 'budget': the
-    # seconds that solve was given (None: no limit)
+    # the robot solve's summary (SolveResult.summary; the joint solve's where the
+    # person shares c_j), with 'budget': the seconds that solve was given (None:
+    # no limit)
     solver: Dict[str, Any] = field(default_factory=dict)
     reason: str = ''
 

@@ -839,7 +839,8 @@ def _rollout_with_reference(human, batch: torch.Tensor) -> torch.Tensor:
     less than a rollout of its own: the weights, not the batch, bound a step):
 
     * ``human.reference_states``, the network's own prediction (delta = 0): row 0
-      when delta is zero, else one more zero row;
+      when delta is zero, else one more zero row, unless the rollout adds and
+      stores that row itself (``stores_reference``, OffLimbFromNetwork);
     * ``human.companion_states``: the rows of ``human.companion_deltas``, for the
       companion histories of the rollout (e.g. frames still owed an answer).
     """

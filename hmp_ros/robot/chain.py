@@ -149,6 +149,6 @@ def from_model(model, frame_ids: Sequence[int],
         parent = int(frame.parentJoint if hasattr(frame, 'parentJoint') else frame.parent)
         frames.append((parent - 1, np.array(frame.placement.translation)))
     chain = ChainKinematics(joints, frames, model.nq)
-    # Per joint this costs about as much as Pinocchio's whole pass for one
-    # configuration; past a few dozen moving joints the loop is faster.
+    # Each moving joint costs a few numpy operations over the whole trajectory;
+    # at about 24 (the human model up to a wrist) that is Pinocchio's loop's time.
     return chain if most is None or chain.moving_joints <= most else None

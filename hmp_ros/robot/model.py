@@ -3,8 +3,11 @@
 A robot trajectory is ``x`` of shape (T, nq): one configuration per predicted
 step. :meth:`RobotModel.frame_positions` maps it to the world positions of
 named frames (T, k, 3) as a ``torch.autograd.Function`` whose backward pass
-uses Pinocchio's frame Jacobians, so costs on the robot get exact gradients
-without re-implementing its kinematics in torch.
+uses the frame Jacobians, so costs on the robot get exact gradients without
+re-implementing its kinematics in torch. Positions and Jacobians come from
+Pinocchio's model: for a whole trajectory in one numpy pass where every joint
+is 1-dof along an axis (:mod:`hmp_ros.robot.chain`), else from Pinocchio one
+configuration at a time.
 
 Collision bodies are read from the URDF's ``<collision>`` elements (sphere,
 box, cylinder and the common ``<capsule>`` extension) and posed with the
@@ -286,7 +289,7 @@ class RobotModel:
 
 
 class _FramePositions(torch.autograd.Function):
-    """x (..., nq) -> frame positions (..., k, 3); backward via Pinocchio Jacobians."""
+    """x (..., nq) -> frame positions (..., k, 3); backward via the frame Jacobians."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor, robot: RobotModel) -> torch.Tensor:
