@@ -188,6 +188,12 @@ solver:
   # start's case for 5 does not hold; 3 converges further per cycle there
   # (cost_ratio 2.31 against 2.95, above) in a pass of 3 rows instead of 5.
   carried_trial_steps: 3
+  # Gauss-Newton: the robot's solve with the person held (a plan's robot block) by
+  # numpy residuals and their Jacobians (hmp_ros/optim/robot_block.py), each trial
+  # at three dampings; false: through the problem's torch evaluation and autograd,
+  # one damping a trial (the reference path). Side by side on the bench's crossing
+  # (docs/results/bench/robot_block): see the README, "Real time".
+  robot_block: true
 
 # How delta passes the network's velocity skip (hmp_ros/model/network.py):
 # 'acceleration' (the paper's "additional acceleration term": delta_k repeats

@@ -119,6 +119,9 @@ class SolverConfig:
                                             # its half, damped 1e3 times more; 1 = the step alone
     carried_trial_steps: int = 3            # the same for the trials of a model of carried goal
                                             # rows (its step and secant steps): 5, 3 or 1
+    robot_block: bool = True                # Gauss-Newton: the robot alone (the person held) in
+                                            # numpy (hmp_ros.optim.robot_block); false: through
+                                            # MotionProblem.evaluate and autograd (the reference)
 
     def carries_goal_rows(self) -> bool:
         """Whether an online goal-only solve starts from carried goal rows.
@@ -402,7 +405,7 @@ def _check(cls, name, value, key):
             if value == 1:
                 raise ConfigError(f'{key} must be 0 (per step) or at least 2, got 1')
             return value
-        if name == 'speculative_step':
+        if name in ('speculative_step', 'robot_block'):
             if not isinstance(value, bool):
                 raise ConfigError(f'{key} must be true or false, got {value!r}')
             return value

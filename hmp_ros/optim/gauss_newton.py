@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING, Dict, List, Mapping, Optional, Tuple
 import torch
 
 from .config import SolverConfig
+from .robot_block import robot_block
 from .solver import Evaluation, SolveResult, Variables
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -92,6 +93,9 @@ class _Linearisation:
     rows: torch.Tensor        # (m, n) float64, scaled residual Jacobian rows
     evaluation: Evaluation
     base_jacobian: Optional[torch.Tensor] = None   # (nz, T, 2): d human base xy / d z (FD mode)
+    # rows^T rows (n, n), where formed (a robot block): the step then solves the
+    # n x n system itself, whatever the number of rows.
+    normal: Optional[torch.Tensor] = None
 
 
 BASE_XY = (0, 1)
@@ -284,6 +288,16 @@ def _gauss_newton_step(prior: _Prior, lin: _Linearisation, mu: float) -> torch.T
     the current trajectories; an unbounded first step out of a collision
     throws an agent into a far detour that later steps cannot undo.
     """
+    if lin.normal is not None and prior.layout.nz == 0:
+        # A robot block: many rows (one per pair inside c_j's margin), few variables.
+        lay = prior.layout
+        damping = mu * prior.scales()[1]
+        block = prior.mx + damping * torch.eye(lay.horizon, dtype=torch.float64)
+        h = torch.kron(block, torch.eye(lay.nq, dtype=torch.float64)) + lin.normal
+        factor, info = torch.linalg.cholesky_ex(h)     # h is positive definite
+        if int(info) == 0:
+            return -torch.cholesky_solve(lin.grad[:, None], factor)[:, 0]
+        return -torch.linalg.solve(h, lin.grad)
     inv = prior.inverse(tuple(mu * s for s in prior.scales()))
     y = prior.apply_inverse(inv, lin.grad)
     u = lin.rows
@@ -370,6 +384,14 @@ def _linearise(problem: 'MotionProblem', layout: _Layout, z, x,
     u = torch.cat(rows) if rows else torch.zeros(0, layout.n, dtype=torch.float64)
     base_jacobian = None if fd_states is None else fd_states[..., :2]
     return _Linearisation(cost, grad, u, _detached(ev), base_jacobian)
+
+
+def _linearise_block(block, x: torch.Tensor) -> _Linearisation:
+    """:func:`_linearise` of a robot block (:mod:`.robot_block`): no autograd; the
+    evaluation is formed once, for the point the solve returns."""
+    cost, grad, rows, normal = block.linearise(x)
+    return _Linearisation(cost, torch.from_numpy(grad), torch.from_numpy(rows), None,
+                          normal=torch.from_numpy(normal))
 
 
 def _linearise_goal_only(problem: 'MotionProblem', layout: _Layout, prior: _Prior,
@@ -551,6 +573,8 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     layout = _solve_layout(problem, config)
     prior = _Prior(layout, problem)
     goal_only = _goal_only(problem, layout)
+    # The robot alone (the person held): its cost, gradient and rows in numpy.
+    block = robot_block(problem) if layout.nz == 0 and config.robot_block else None
     carried = None
     if goal_only and config.carries_goal_rows() and goal_rows is not None \
             and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
@@ -577,6 +601,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     model_rows = None      # goal rows at best_v (goal-only problems)
     linearisations = 0
     t_lin = t_eval = 0.0   # measured durations of a linearisation and of an evaluation
+    picked = 1.0           # a robot block: the damping factor of the trial kept
 
     def over_budget(extra: float) -> bool:
         return (config.wall_time is not None
@@ -586,6 +611,9 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
 
     def trial_steps(model: _Linearisation, damping: float, carried: bool = False
                     ) -> List[torch.Tensor]:
+        if block is not None:
+            return [_step(prior, model, damping * m, config.max_robot_step)
+                    for m in BLOCK_DAMPINGS]
         d = _step(prior, model, damping, config.max_robot_step)
         if not batched_trials:
             return [d]
@@ -605,17 +633,26 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
         t0 = time.perf_counter()
         steps = trial_steps(model, damping, carried)
         d = steps[0]
-        with torch.no_grad():
-            if len(steps) == 1:
-                zz, xx = layout.split(v0 + d)
-                found = [_detached(problem.evaluate(layout.variables(zz, xx, dtype)))]
-            else:
-                found = _evaluate_batch(problem, layout, [v0 + step for step in steps], dtype)
+        if block is not None:       # the numpy robot block: costs only (evaluation: None)
+            found = [None] * len(steps)
+            costs_found = [float(c) for c in block.value(
+                torch.stack([layout.split(v0 + step)[1] for step in steps]))]
+        else:
+            with torch.no_grad():
+                if len(steps) == 1:
+                    zz, xx = layout.split(v0 + d)
+                    found = [_detached(problem.evaluate(layout.variables(zz, xx, dtype)))]
+                else:
+                    found = _evaluate_batch(problem, layout, [v0 + step for step in steps],
+                                            dtype)
+            costs_found = [float(ev.total) for ev in found]
         t_eval = time.perf_counter() - t0
         evaluations += 1
-        costs_found = [float(ev.total) for ev in found]
         finite = [i for i, c in enumerate(costs_found) if math.isfinite(c)]
         i = min(finite, key=lambda j: costs_found[j]) if finite else 0
+        if block is not None:
+            nonlocal picked
+            picked = BLOCK_DAMPINGS[i]
         return v0 + steps[i], steps[i], found[i], costs_found[i]
 
     v = layout.flat(z, x)
@@ -645,7 +682,8 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 t_eval = time.perf_counter() - t0
                 carried = None
             else:
-                lin = _linearise(problem, layout, zz, xx, prior)
+                lin = _linearise_block(block, xx) if block is not None else \
+                    _linearise(problem, layout, zz, xx, prior)
                 t_lin = time.perf_counter() - t0
                 linearisations += 1
             evaluations += 1
@@ -679,9 +717,10 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                 if math.isfinite(value) and value < lin.cost:
                     accepted = True
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
-                    mu = max(mu / 3, MU_MIN)
+                    mu = max(mu * picked / 3, MU_MIN)
                     break
-                mu = min(mu * MU_GROWTH, MU_MAX)
+                mu = min(mu * (BLOCK_DAMPINGS[-1] if block is not None else 1.0) * MU_GROWTH,
+                         MU_MAX)
             if waited:
                 # The rows stay those of the start point, for the next cycle.
                 status, reason = 'time_budget', f'wall-time budget of {config.wall_time:g} s ' \
@@ -730,6 +769,10 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                                 reason or 'no evaluation')
     zz, xx = layout.split(best_v)
     values = {k: t.detach().clone() for k, t in layout.variables(zz, xx, dtype).items()}
+    if block is not None:      # the terms and trajectories of the point returned
+        with torch.no_grad():
+            best_ev = _detached(problem.evaluate(values))
+        best_cost = float(best_ev.total)
     if model_rows is not None and not bool(torch.isfinite(model_rows).all()):
         model_rows = None
     return SolveResult(status, iterations, evaluations, time.perf_counter() - start, cost_initial,
@@ -751,6 +794,11 @@ TRIAL_DAMPING = (1e3, 1e6)
 # Each candidate is a batch row, and with the native rollout a row costs about
 # its share of a pass (hmp_ros/model/native), so fewer rows are a shorter pass.
 TRIAL_SETS = {5: (TRIAL_SCALES, TRIAL_DAMPING), 3: ((1.0, 0.5), (1e3,)), 1: ((1.0,), ())}
+# A robot block's trials (numpy, a fraction of a millisecond each): the step at these
+# multiples of the current damping, the next damping from the one kept. Its terms
+# are near-quadratic but for the stiff hinges (c_j's margin, the speed limit), so
+# the best damping moves by orders of magnitude between iterations.
+BLOCK_DAMPINGS = (1e-3, 1.0, 1e3)
 
 
 def _evaluate_batch(problem: 'MotionProblem', layout: _Layout, points, dtype) -> list:

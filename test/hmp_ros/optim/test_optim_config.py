@@ -48,6 +48,7 @@ def test_partial_dicts_keep_the_other_defaults():
     ({'solver': {'secant_steps': 1.5}}, 'secant_steps must be an integer'),
     ({'solver': {'carried_cycles': -2}}, 'carried_cycles must not be negative'),
     ({'solver': {'speculative_step': 'yes'}}, 'speculative_step must be true or false'),
+    ({'solver': {'robot_block': 1}}, 'robot_block must be true or false'),
     ({'solver': {'exact_min_budget': 0}}, 'exact_min_budget must be positive'),
     ({'solver': {'line_search': 'armijo'}}, "line_search must be 'strong_wolfe' or null"),
     ({'solver': {'wall_time': float('inf')}}, 'wall_time must be finite'),
