@@ -250,12 +250,17 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
         goal_refs.append(cycles.solve_goal_reference(predictor, problem, reference))
         progress(f'reference goal {n + 1}/{len(goal.problems)}: L-BFGS {goal_refs[-1]["ms"]:.0f} ms, '
                  f'{goal_refs[-1]["iterations"]} iterations')
-    joint_refs = []
+    joint_refs, joint_refs_free = [], []
     for n, problem in enumerate(joint.problems):
         joint_refs.append(cycles.solve_joint_reference(predictor, robot, problem, reference,
                                                        ROBOT_FRAME))
+        # The person pushed by c_j too: a lower bound the plan's rule (the robot yields)
+        # does not seek, kept beside the plan's own problem.
+        joint_refs_free.append(cycles.solve_joint_reference(predictor, robot, problem, reference,
+                                                            ROBOT_FRAME, person_free=True))
         progress(f'reference joint {n + 1}/{len(joint.problems)}: L-BFGS '
-                 f'{joint_refs[-1]["ms"]:.0f} ms, {joint_refs[-1]["iterations"]} iterations')
+                 f'{joint_refs[-1]["ms"]:.0f} ms, {joint_refs[-1]["iterations"]} iterations '
+                 f'(person free: {joint_refs_free[-1]["ms"]:.0f} ms)')
     # -- the machine's limit
     clip = walk_clips[0]
     history = state_layout.urdf_to_expmap(clip.states[:predictor.observed], time_axis=0)
@@ -366,10 +371,20 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
             'iterations_median': median([r['iterations'] for r in joint_refs]),
             'status': dict(_count(r['status'] for r in joint_refs)),
             'network_mismatch_max': max((r['network_mismatch'] for r in joint_refs), default=None),
+            'person_held': sum(bool(r['person_held']) for r in joint_refs),
+        },
+        'reference_joint_person_free': {
+            'ms': percentiles([r['ms'] for r in joint_refs_free]),
+            'iterations_median': median([r['iterations'] for r in joint_refs_free]),
+            'cost_ratio': median(cost_ratios([(p.gn_cost, r['cost']) for p, r
+                                              in zip(joint.problems, joint_refs_free)])),
+            'speedup': ratio(median([r['ms'] for r in joint_refs_free]), joint_solve['p50']),
         },
         'cost_pairs': {
             'goal': [[p.gn_cost, r['cost']] for p, r in zip(goal.problems, goal_refs)],
             'joint': [[p.gn_cost, r['cost']] for p, r in zip(joint.problems, joint_refs)],
+            'joint_person_free': [[p.gn_cost, r['cost']]
+                                  for p, r in zip(joint.problems, joint_refs_free)],
         },
         'limit': limit,
         'wall_time_s': time.perf_counter() - started,
@@ -430,7 +445,13 @@ def _notes(s: BenchSettings, report, source, goal_clips) -> List[str]:
         f"{d['reference_goal']['network_mismatch_max'] or 0:.1e} / "
         f"{d['reference_joint']['network_mismatch_max'] or 0:.1e}) and solved by L-BFGS "
         f"(max_iterations {s.reference_iterations}, no wall time) from a cold start, after "
-        f"all timed cycles",
+        f"all timed cycles; a plan's problem is its robot's trajectory against the person as "
+        f"the plan held them ({d['reference_joint']['person_held']} of "
+        f"{c['joint_references']}: human_robot.human_share 0, the robot yields), and "
+        f"details.reference_joint_person_free has the joint problem of delta and x (the person "
+        f"pushed by c_j too, a lower bound the plan does not seek): cost_ratio "
+        f"{_f(d['reference_joint_person_free']['cost_ratio'])}, speedup "
+        f"{_f(d['reference_joint_person_free']['speedup'])}",
         f"cost_ratio: median over those problems of (the online cycle's final cost, warm-started "
         f"and budgeted: Prediction.solver['cost_final'] / RobotPlan.solver['cost_final']) / "
         f"(L-BFGS final cost)",

@@ -21,7 +21,7 @@ import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 import torch
@@ -289,6 +289,11 @@ class JointProblem:
     gn_solve_ms: float
     stopped: bool
     network_urdf: np.ndarray
+    # The person as the plan's robot solve held them (human_robot.human_share 0, the
+    # default: the person first, then the robot against them): URDF states, and
+    # whether they are the person's own solve (else the network's prediction).
+    person_urdf: Optional[np.ndarray] = None
+    person_optimised: bool = False
 
 
 @dataclass
@@ -343,7 +348,9 @@ def joint_cycles(predictor: MotionPredictor, clips: Sequence[Clip], config: Opti
                     clip.name, frame_index, _history_at(predictor, clip, frame_index),
                     clip.human, loop.robot_q[frame_index].copy(), planner.goal, horizon,
                     float(plan.solver['cost_final']), plan.solve_time * 1e3, plan.stopped,
-                    plan.human.network_states_urdf.copy()))
+                    plan.human.network_states_urdf.copy(),
+                    None if config.human_robot.human_share else plan.human.states_urdf.copy(),
+                    bool(plan.human.optimised)))
         progress(f'joint: clip {n + 1}/{len(clips)} ({clip.name}), {len(loop.plans)} plans, '
                  f'{metrics["collision_frames"]} collision frames')
     return run
@@ -366,9 +373,17 @@ def _history_at(predictor: MotionPredictor, clip: Clip, frame: int) -> np.ndarra
 
 
 def solve_joint_reference(predictor: MotionPredictor, robot, problem: JointProblem,
-                          config: OptimizationConfig, frame: str = 'body') -> Dict[str, float]:
-    """Solve a kept plan's joint problem (built as :meth:`JointPlanner.plan` builds
-    it) with ``config`` from a cold start (delta = 0, the robot's straight line).
+                          config: OptimizationConfig, frame: str = 'body',
+                          person_free: bool = False) -> Dict[str, float]:
+    """Solve a kept plan's problem (built as :meth:`JointPlanner.plan` builds it)
+    with ``config`` from a cold start (delta = 0, the robot's straight line).
+
+    Where the plan held the person (``problem.person_urdf``: a share of c_j of 0,
+    the default; the person is predicted first and the robot makes the room), that
+    is the robot's trajectory alone against the person as the plan had them.
+    ``person_free``: the joint problem of delta and x instead, the person pushed by
+    c_j too (block-coordinate descent's limit with a share of 1), a lower bound
+    that the plan's rule does not seek.
 
     ``ms`` is the solve alone, as ``RobotPlan.solve_time``.
     """
@@ -381,13 +396,18 @@ def solve_joint_reference(predictor: MotionPredictor, robot, problem: JointProbl
     robot_task = RobotTask(robot, problem.robot_q, goal=problem.robot_goal, frame=frame,
                            step_time=1.0 / predictor.rate)
     motion_problem = MotionProblem(config, task, robot_task, dtype=predictor.dtype)
+    held = problem.person_urdf is not None and not person_free
+    if held:
+        person = network if not problem.person_optimised else torch.as_tensor(
+            state_layout.urdf_to_expmap(problem.person_urdf, time_axis=0), dtype=predictor.dtype)
+        motion_problem = motion_problem.block(human_states=person)
     start = time.perf_counter()
     result = motion_problem.solve(None)
     elapsed = time.perf_counter() - start
     network_urdf = state_layout.expmap_to_urdf(network.double().numpy())
     return {'cost': float(result.cost_final), 'ms': elapsed * 1e3, 'status': result.status,
             'iterations': int(result.iterations), 'evaluations': int(result.evaluations),
-            'fell_back': bool(result.fell_back),
+            'fell_back': bool(result.fell_back), 'person_held': held,
             'network_mismatch': float(np.abs(network_urdf - problem.network_urdf).max())}
 
 

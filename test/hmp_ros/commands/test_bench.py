@@ -107,6 +107,13 @@ def test_quick_run_figures_are_consistent(quick):
     assert joint['cost_ratio'] > 0 and report['reference']['joint_ms'] > 0
     assert report['speedup']['joint'] == pytest.approx(
         report['reference']['joint_ms'] / d['joint_solve_ms']['p50'])
+    # The plans hold the person (the robot yields), and so do their references; the
+    # joint problem with the person free is solved beside them, for the same plans.
+    assert d['reference_joint']['person_held'] == counts['joint_references']
+    held = d['cost_pairs']['joint']
+    free = d['cost_pairs']['joint_person_free']
+    assert [a for a, _ in free] == [a for a, _ in held]
+    assert all(b > 0 for _, b in free) and d['reference_joint_person_free']['cost_ratio'] > 0
 
     _pair_ok(report['loaded']['goal_cycle'])
     assert counts['loaded_cycles'] == counts['goal_cycles']
