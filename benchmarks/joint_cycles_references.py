@@ -42,6 +42,8 @@ def main(argv=None) -> int:
     parser.add_argument('--budget', type=float, action='append', default=None,
                         help='s per plan, repeatable (0.08)')
     parser.add_argument('--references', type=int, default=3, help='plans per clip (3)')
+    parser.add_argument('--reference-iterations', type=int, default=1000,
+                        help="L-BFGS iterations of a plan's reference (1000, as hmp bench)")
     parser.add_argument('--config', type=Path, default=None, help='optimisation YAML')
     parser.add_argument('--setup', action='append', default=None, metavar='NAME:key=value,...',
                         help='solver keys over the config, repeatable (default: the config)')
@@ -60,7 +62,7 @@ def main(argv=None) -> int:
             runs[name, budget].append(cycles.joint_cycles(
                 predictor, [clip], config.with_solver(**setups[name]), robot, ROBOT_FRAME,
                 JOINT_HORIZON, PLAN_RATE_HZ, budget, args.references, progress=print))
-    reference = cycles.reference_config(config)
+    reference = cycles.reference_config(config, args.reference_iterations)
     results = {}
     for (name, budget), clip_runs in runs.items():
         ratios = []
