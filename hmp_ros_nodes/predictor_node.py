@@ -333,7 +333,10 @@ class PredictorNode(Node):
         self.cycles = 0
         self.cycle_overruns = 0          # compute ticks longer than the tick period
         self.last_cycle_s = 0.0
-        self._tick_period_s = 1.0 / max(rate_hz, self.plan_rate_hz)
+        # A tick is a plan or a prediction cycle: at the faster of the two rates with
+        # a planner, at rate_hz without one (its preparation phases then get the room).
+        tick_hz = max(rate_hz, self.plan_rate_hz) if self._planner is not None else rate_hz
+        self._tick_period_s = 1.0 / tick_hz
         self._predict_period_ns = int(1e9 / rate_hz)
         self.rejected = {'joint_states': 0, 'odom': 0, 'robot_goal': 0, 'goal': 0}
         self.invalid_robot_messages = 0

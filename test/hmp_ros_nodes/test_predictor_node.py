@@ -291,6 +291,21 @@ def test_goal_rows_are_prepared_between_cycles(context, checkpoint, motion, tmp_
     assert int(diag['solver_preparations_skipped']) >= 0
 
 
+def test_the_tick_follows_rate_hz_without_a_planner(context, checkpoint):
+    """plan:=false: every tick is a prediction cycle at rate_hz, however fast
+    plan_rate_hz is; with a planner the tick runs at the faster of the two."""
+    periods = {}
+    for plan in (False, True):
+        node = PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(checkpoint)), Parameter('plan', value=plan),
+            Parameter('rate_hz', value=5.0), Parameter('plan_rate_hz', value=20.0)])
+        try:
+            periods[plan] = node._timer.timer_period_ns
+        finally:
+            node.destroy_node()
+    assert periods == {False: 200_000_000, True: 50_000_000}
+
+
 def test_startup_errors(context, checkpoint, tmp_path):
     with pytest.raises(PredictorNodeError, match='not found'):
         PredictorNode(context=context, parameter_overrides=[
