@@ -338,6 +338,10 @@ class PredictorNode(Node):
         tick_hz = max(rate_hz, self.plan_rate_hz) if self._planner is not None else rate_hz
         self._tick_period_s = 1.0 / tick_hz
         self._predict_period_ns = int(1e9 / rate_hz)
+        # With rate_hz below plan_rate_hz some ticks are for plans only: a prediction
+        # cycle runs when one is due, within half a tick of the timer's jitter.
+        self._next_predict_ns = 0
+        self._tick_slack_ns = int(0.5e9 * self._tick_period_s)
         self.rejected = {'joint_states': 0, 'odom': 0, 'robot_goal': 0, 'goal': 0}
         self.invalid_robot_messages = 0
         self.human_model_changes = 0
@@ -597,8 +601,13 @@ class PredictorNode(Node):
             now = self.get_clock().now().nanoseconds
             if self._planner is not None and now >= self._next_plan_ns:
                 self._next_plan_ns = max(self._next_plan_ns + self._plan_period_ns, now)
-                if self._plan_cycle(now, started):
+                if self._plan_cycle(now, started):      # it answers the person too
+                    self._next_predict_ns = max(self._next_predict_ns + self._predict_period_ns,
+                                                now)
                     return
+            if now + self._tick_slack_ns < self._next_predict_ns:
+                return                                  # a tick for plans only
+            self._next_predict_ns = max(self._next_predict_ns + self._predict_period_ns, now)
             self._predict_cycle(now)
             self._prepare_next(started)
         finally:

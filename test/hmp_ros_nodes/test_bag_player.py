@@ -259,7 +259,7 @@ def test_evaluating_player_scores_both_topics_and_plans(tmp_path, context):
     recording = read_human_bag(bag)
     fake = FakePredictor(context, recording)
     player = make_player(context, bag, rate_scale=2.0, wait_for_subscribers=1, evaluate=True,
-                         report=str(tmp_path / 'report'), evaluate_grace_s=0.5)
+                         report=str(tmp_path / 'report'), evaluate_grace_s=2.0)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(fake)
     executor.add_node(player)

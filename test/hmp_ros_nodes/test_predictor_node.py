@@ -306,6 +306,19 @@ def test_the_tick_follows_rate_hz_without_a_planner(context, checkpoint):
     assert periods == {False: 200_000_000, True: 50_000_000}
 
 
+def test_predictions_follow_rate_hz_below_plan_rate_hz(context, checkpoint, motion):
+    """rate_hz 5 with plan_rate_hz 20 (a planner, no robot yet): the tick runs at
+    20 Hz for plans, the predictions at 5 Hz (about 10 over 2 s, not 40)."""
+    with Running(context, checkpoint, horizon=15, rate_hz=5.0, plan_rate_hz=20.0) as run:
+        run.stream(motion, 0, 40, period_s=1 / 30)        # the history's first second
+        assert run.wait_for(lambda: run.node.predictions > 0)
+        before, ticks = run.node.predictions, run.node.cycles
+        run.stream(motion, 40, 60, period_s=1 / 30)       # 2 s more
+        made, ticked = run.node.predictions - before, run.node.cycles - ticks
+    assert 4 <= made <= 16, made
+    assert ticked > 2 * made, (ticked, made)
+
+
 def test_startup_errors(context, checkpoint, tmp_path):
     with pytest.raises(PredictorNodeError, match='not found'):
         PredictorNode(context=context, parameter_overrides=[
