@@ -28,7 +28,10 @@ steps what L-BFGS reaches in tens of evaluations. Here
   of H only, g stays exact, so the iteration still converges to a minimum
   of the true cost;
 * the step solves (D_0 + mu I + U^T U) d = -g by the Woodbury identity: only
-  an m x m system for m residual rows, whatever the number of variables.
+  an m x m system for m residual rows, whatever the number of variables;
+  a robot block (the robot alone, the person held: :mod:`.robot_block`, in
+  numpy, without autograd) solves the n x n system by Cholesky instead, since
+  c_j's margin can have hundreds of rows for its 180 variables.
 
 Online, a goal-only cycle can start from the goal rows an earlier cycle ended
 with (carried rows: one plain rollout instead of a forward and backward
