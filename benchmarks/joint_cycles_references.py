@@ -75,7 +75,7 @@ def main(argv=None) -> int:
         cycle = np.concatenate([run.cycle_ms for run in clip_runs])
         solve = np.concatenate([run.solve_ms for run in clip_runs])
         status = sum((run.status for run in clip_runs), Counter())
-        results[f'{name} {budget:g}'] = {
+        summary = results[f'{name} {budget:g}'] = {
             'setup': setups[name], 'budget_s': budget, 'plans': int(cycle.size),
             'cycle_p50_ms': float(np.percentile(cycle, 50)),
             'cycle_p95_ms': float(np.percentile(cycle, 95)),
@@ -84,11 +84,11 @@ def main(argv=None) -> int:
             'min_distance_m': float(min(min(run.min_distance) for run in clip_runs)),
             'status': dict(status), 'cost_ratio_median': float(np.median(ratios)),
             'cost_ratios': [float(r) for r in ratios]}
-        print(f'{name}, budget {budget:g} s: joint cycles p50 / p95 {np.percentile(cycle, 50):.1f} / '
-              f'{np.percentile(cycle, 95):.1f} ms over {len(cycle)} plans; collision frames '
-              f'{sum(run.collisions for run in clip_runs)}; min distance '
-              f'{min(min(run.min_distance) for run in clip_runs):.3f} m; statuses {dict(status)}; '
-              f'cost_ratio median {np.median(ratios):.3f} over {len(ratios)} references')
+        print(f"{name}, budget {budget:g} s: joint cycles p50 / p95 {summary['cycle_p50_ms']:.1f} / "
+              f"{summary['cycle_p95_ms']:.1f} ms over {summary['plans']} plans; collision frames "
+              f"{summary['collision_frames']}; min distance {summary['min_distance_m']:.3f} m; "
+              f"statuses {summary['status']}; cost_ratio median "
+              f"{summary['cost_ratio_median']:.3f} over {len(ratios)} references")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / 'joint_cycles.json').write_text(json.dumps(

@@ -203,6 +203,7 @@ class _Prior:
         self.layout = layout
         self.mz = None
         self.mx = None
+        self._robot_matrix: Optional[torch.Tensor] = None
         if layout.nz:
             b = layout.basis if layout.basis is not None else None
             btb = torch.eye(layout.knots, dtype=torch.float64) if b is None else b.T @ b
@@ -229,6 +230,14 @@ class _Prior:
             else:
                 inv.append(torch.linalg.inv(m + d * torch.eye(m.shape[0], dtype=m.dtype)))
         return inv[0], inv[1]
+
+    def robot_matrix(self) -> torch.Tensor:
+        """D_0's robot block over the flat x (T nq, T nq): M times the identity
+        over the coordinates, formed once per solve."""
+        if self._robot_matrix is None:
+            eye = torch.eye(self.layout.nq, dtype=torch.float64)
+            self._robot_matrix = torch.kron(self.mx, eye)
+        return self._robot_matrix
 
     def scales(self) -> Tuple[float, float]:
         """Per block, the largest diagonal entry of D_0: mu is relative to it.
@@ -293,10 +302,9 @@ def _gauss_newton_step(prior: _Prior, lin: _Linearisation, mu: float) -> torch.T
     """
     if lin.normal is not None and prior.layout.nz == 0:
         # A robot block: many rows (one per pair inside c_j's margin), few variables.
-        lay = prior.layout
+        d0 = prior.robot_matrix()
         damping = mu * prior.scales()[1]
-        block = prior.mx + damping * torch.eye(lay.horizon, dtype=torch.float64)
-        h = torch.kron(block, torch.eye(lay.nq, dtype=torch.float64)) + lin.normal
+        h = d0 + damping * torch.eye(d0.shape[0], dtype=torch.float64) + lin.normal
         factor, info = torch.linalg.cholesky_ex(h)     # h is positive definite
         if int(info) == 0:
             return -torch.cholesky_solve(lin.grad[:, None], factor)[:, 0]
