@@ -6,7 +6,10 @@ Quaternions are ``(w, x, y, z)``. Euler angles are the URDF joint chain
 RotX -> RotY -> RotZ: ``R = Rx(a) @ Ry(b) @ Rz(c)``.
 
 ``numpy`` arrays are accepted too; the result then is a numpy array of the
-same dtype (computed in float64).
+same dtype (computed in float64). The conversions the online cycle makes on
+every history and prediction (Euler <-> exp-map, canonical exp-maps, unwrapping)
+have numpy twins of the same formulas: through torch, a few thousand rotations
+cost milliseconds of per-op dispatch (8 people's histories: about 9 ms a cycle).
 """
 
 from __future__ import annotations
@@ -31,6 +34,73 @@ def _accept_numpy(fn):
         return fn(x, *args, **kwargs)
 
     return wrapper
+
+
+def _numpy_twin(np_fn):
+    """Let ``fn`` (written for tensors) hand numpy arrays to ``np_fn`` (float64 in,
+    the same formulas) and return them in the input's float dtype."""
+
+    def decorate(fn):
+        @functools.wraps(fn)
+        def wrapper(x, *args, **kwargs):
+            if isinstance(x, np.ndarray):
+                out = np_fn(np.asarray(x, dtype=np.float64), *args, **kwargs)
+                return out.astype(x.dtype if x.dtype.kind == 'f' else np.float64, copy=False)
+            return fn(x, *args, **kwargs)
+
+        return wrapper
+
+    return decorate
+
+
+def _np_expmap_to_quat(expmap: np.ndarray) -> np.ndarray:
+    angle = np.sqrt(np.einsum('...i,...i->...', expmap, expmap))
+    small = angle < 1e-4
+    safe = np.where(small, 1.0, angle)
+    sinc_half = np.where(small, 0.5 - angle ** 2 / 48.0, np.sin(safe / 2) / safe)
+    out = np.empty(expmap.shape[:-1] + (4,))
+    out[..., 0] = np.cos(angle / 2)
+    out[..., 1:] = expmap * sinc_half[..., None]
+    return out
+
+
+def _np_quat_to_expmap(quat: np.ndarray) -> np.ndarray:
+    quat = quat / np.maximum(np.sqrt(np.einsum('...i,...i->...', quat, quat)), _EPS)[..., None]
+    quat = np.where(quat[..., :1] < 0, -quat, quat)
+    w, xyz = quat[..., 0], quat[..., 1:]
+    sin_half = np.sqrt(np.einsum('...i,...i->...', xyz, xyz))
+    small = sin_half < 1e-8
+    with np.errstate(divide='ignore', invalid='ignore'):
+        scale = np.where(small, 2.0 / np.maximum(w, _EPS),
+                         2 * np.arctan2(sin_half, w) / np.where(small, 1.0, sin_half))
+    return xyz * scale[..., None]
+
+
+def _np_euler_xyz_to_quat(angles: np.ndarray) -> np.ndarray:
+    # q = q_x(a) q_y(b) q_z(c), the quaternion of Rx(a) Ry(b) Rz(c), from half angles.
+    half = 0.5 * angles
+    c, s = np.cos(half), np.sin(half)
+    ca, cb, cc = c[..., 0], c[..., 1], c[..., 2]
+    sa, sb, sc = s[..., 0], s[..., 1], s[..., 2]
+    return np.stack((ca * cb * cc - sa * sb * sc, sa * cb * cc + ca * sb * sc,
+                     ca * sb * cc - sa * cb * sc, sa * sb * cc + ca * cb * sc), axis=-1)
+
+
+def _np_euler_xyz_to_expmap(angles: np.ndarray) -> np.ndarray:
+    return _np_quat_to_expmap(_np_euler_xyz_to_quat(angles))
+
+
+def _np_expmap_to_euler_xyz(expmap: np.ndarray) -> np.ndarray:
+    # matrix_to_euler_xyz's formulas on the entries of the quaternion's matrix.
+    w, x, y, z = np.moveaxis(_np_expmap_to_quat(expmap), -1, 0)
+    r00, r01 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z)
+    r02 = np.clip(2 * (x * z + w * y), -1.0, 1.0)
+    r11, r12 = 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r21, r22 = 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    locked = np.sqrt(r00 ** 2 + r01 ** 2) < 1e-6
+    a = np.where(locked, np.arctan2(r21, r11), np.arctan2(-r12, r22))
+    c = np.where(locked, 0.0, np.arctan2(-r01, r00))
+    return np.stack((a, np.arcsin(r02), c), axis=-1)
 
 
 def _axis_rotation(angle: torch.Tensor, axis: int) -> torch.Tensor:
@@ -84,7 +154,7 @@ def _norm(v: torch.Tensor) -> torch.Tensor:
     return torch.sqrt(torch.where(sq > 0, sq, torch.ones_like(sq))) * (sq > 0)
 
 
-@_accept_numpy
+@_numpy_twin(_np_expmap_to_quat)
 def expmap_to_quat(expmap: torch.Tensor) -> torch.Tensor:
     """(..., 3) axis * angle -> (..., 4) unit quaternion (w, x, y, z)."""
     angle = _norm(expmap)
@@ -93,7 +163,7 @@ def expmap_to_quat(expmap: torch.Tensor) -> torch.Tensor:
     return torch.cat((w[..., None], xyz), dim=-1)
 
 
-@_accept_numpy
+@_numpy_twin(_np_quat_to_expmap)
 def quat_to_expmap(quat: torch.Tensor) -> torch.Tensor:
     """(..., 4) quaternion -> (..., 3) exp-map with angle in [0, pi]."""
     quat = quat / quat.norm(dim=-1, keepdim=True).clamp_min(_EPS)
@@ -162,12 +232,12 @@ def matrix_to_expmap(matrix: torch.Tensor) -> torch.Tensor:
     return quat_to_expmap(matrix_to_quat(matrix))
 
 
-@_accept_numpy
+@_numpy_twin(_np_euler_xyz_to_expmap)
 def euler_xyz_to_expmap(angles: torch.Tensor) -> torch.Tensor:
     return matrix_to_expmap(euler_xyz_to_matrix(angles))
 
 
-@_accept_numpy
+@_numpy_twin(_np_expmap_to_euler_xyz)
 def expmap_to_euler_xyz(expmap: torch.Tensor) -> torch.Tensor:
     return matrix_to_euler_xyz(expmap_to_matrix(expmap))
 
@@ -188,21 +258,24 @@ def unwrap_expmap(expmaps: np.ndarray, axis: int = 0) -> np.ndarray:
     seq = np.moveaxis(np.array(expmaps, dtype=np.float64, copy=True), axis, 0)
     if seq.shape[0] < 2:
         return np.moveaxis(seq, 0, axis)
-    # Candidates k = 0, -2, -1, 1, 2 of every frame at once; the loop over frames
-    # (each depends on the choice before it) then only picks. The first of equally
-    # close candidates wins, k = 0 first; near-zero rotations keep k = 0.
-    shifts = np.array([0.0, -2.0, -1.0, 1.0, 2.0])[:, None, None] * (2 * math.pi)
-    angle = np.sqrt(np.einsum('...i,...i->...', seq, seq))[..., None]
-    unit = seq / np.maximum(angle, 1e-12)
-    rows = np.arange(int(np.prod(seq.shape[1:-1], dtype=np.int64)))
-    flat_cands = (seq.reshape(seq.shape[0], 1, -1, 3)
-                  + shifts[None] * unit.reshape(seq.shape[0], 1, -1, 3))   # (L, 5, N, 3)
-    frozen = (angle.reshape(seq.shape[0], -1) <= 1e-12)                  # (L, N)
-    out = seq.reshape(seq.shape[0], -1, 3)
+    # Every candidate of a frame lies on its own axis u_t: phi u_t with phi = |r_t| +
+    # 2 pi k. Its squared distance to the previous frame's choice phi' u_{t-1} is a
+    # parabola in k, lowest at (phi' u_t.u_{t-1} - |r_t|) / 2 pi, so the closest of
+    # k = -2..2 is that rounded and clipped (exact ties, measure zero, aside). The
+    # loop over frames (each depends on the choice before it) then carries only the
+    # signed angle phi; near-zero rotations keep k = 0.
+    flat = seq.reshape(seq.shape[0], -1, 3)                               # (L, N, 3)
+    angle = np.sqrt(np.einsum('lni,lni->ln', flat, flat))
+    unit = flat / np.maximum(angle, 1e-12)[..., None]
+    cosines = np.einsum('lni,lni->ln', unit[1:], unit[:-1])             # (L - 1, N)
+    free = angle > 1e-12
+    phi = angle.copy()
+    two_pi = 2 * math.pi
+    lowest = (-angle / two_pi)[1:]                                      # (L - 1, N)
+    scaled = cosines / two_pi
     for t in range(1, seq.shape[0]):
-        diff = flat_cands[t] - out[t - 1]                                 # (5, N, 3)
-        dist = np.einsum('knd,knd->kn', diff, diff)
-        dist[1:, frozen[t]] = np.inf
-        out[t] = flat_cands[t, dist.argmin(axis=0), rows]
-    seq = out.reshape(seq.shape)
-    return np.moveaxis(seq, 0, axis)
+        k = np.rint(phi[t - 1] * scaled[t - 1] + lowest[t - 1])
+        phi[t] = angle[t] + two_pi * np.minimum(np.maximum(k, -2.0), 2.0) * free[t]
+    out = np.where(free[..., None], unit * phi[..., None], flat)
+    out[0] = flat[0]
+    return np.moveaxis(out.reshape(seq.shape), 0, axis)

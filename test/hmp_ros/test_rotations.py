@@ -120,3 +120,42 @@ def test_tensors_keep_batch_shape_and_dtype():
     e = torch.randn(4, 5, 3, dtype=torch.float32)
     assert rot.expmap_to_matrix(e).shape == (4, 5, 3, 3)
     assert rot.expmap_to_quat(e).dtype == torch.float32
+
+
+def _awkward_angles(n):
+    # Random Euler angles and exp-maps, plus the cases the formulas branch on: the
+    # zero rotation, tiny ones, angles at and near pi (and past it), gimbal lock.
+    euler = RNG.uniform(-4, 4, (n, 3))
+    euler[:4] = [[0, 0, 0], [1e-9, -2e-9, 0], [0.4, math.pi / 2, -0.9], [0.2, -math.pi / 2, 1.3]]
+    axis = RNG.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    expmap = axis * RNG.uniform(0, 3 * math.pi, (n, 1))
+    expmap[:5] = [[0, 0, 0], [1e-9, 0, 2e-9], axis[2] * math.pi, axis[3] * (math.pi - 1e-7),
+                  axis[4] * (math.pi + 1e-3)]
+    return euler, expmap
+
+
+@pytest.mark.parametrize('fn, argument', [
+    (rot.euler_xyz_to_expmap, 0), (rot.expmap_to_euler_xyz, 1),
+    (rot.expmap_to_quat, 1), (rot.quat_to_expmap, 'quat'),
+])
+def test_numpy_twins_give_the_tensor_results(fn, argument):
+    # numpy inputs take numpy twins of the formulas; they must give what the
+    # tensor code gives (and the same rotation where both are on a branch edge).
+    euler, expmap = _awkward_angles(400)
+    x = rot.expmap_to_quat(torch.from_numpy(expmap)).numpy() if argument == 'quat' \
+        else (euler, expmap)[argument]
+    mine = fn(x)
+    theirs = fn(torch.from_numpy(x)).numpy()
+    assert mine.dtype == np.float64 and mine.shape == theirs.shape
+    np.testing.assert_allclose(mine, theirs, atol=1e-9)
+    assert fn(x.astype(np.float32)).dtype == np.float32
+    assert fn(x.reshape(20, 20, -1)).shape == theirs.reshape(20, 20, -1).shape
+
+
+def test_unwrap_keeps_the_tiny_rotations_and_the_first_frame_as_given():
+    seq = RNG.normal(0.0, 2.5, (6, 2, 3))
+    seq[2, 0] = [1e-14, 0.0, -2e-14]
+    out = rot.unwrap_expmap(seq)
+    np.testing.assert_array_equal(out[0], seq[0])
+    np.testing.assert_array_equal(out[2, 0], seq[2, 0])
