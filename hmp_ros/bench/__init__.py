@@ -74,12 +74,19 @@ class BenchSettings:
     threads: int = 1
     budget: float = 0.025                # s per goal cycle's solve
     joint_budget: float = 0.08           # s per plan
-    reference_every: int = 5             # every n-th goal cycle gets an L-BFGS reference
-    reference_iterations: int = 100
+    # Every n-th goal cycle gets an L-BFGS reference, run to convergence: capped at 100
+    # iterations, 72 of 154 references stopped short (2026-12-18), and on 11 sampled
+    # problems the converged cost was 0.87 x the capped one at the median (up to 467-922
+    # iterations, 15-30 s each); so fewer references, each converged.
+    reference_every: int = 15
+    reference_iterations: int = 1000
     # A plan's own problem (the robot alone, 180 variables, stiff hinges): L-BFGS
     # stopped at 100 iterations on most crossing plans and converged within about
     # 140-220 (docs/results/bench/robot_block); each iteration is a millisecond or two.
     joint_reference_iterations: int = 1000
+    # The joint problem of delta and x beside a plan (details.reference_joint_person_free):
+    # a side figure, each iteration a joint rollout; capped as before.
+    person_free_reference_iterations: int = 100
     joint_clips: Optional[int] = None    # shipped walking bags (None: all)
     joint_references: int = 3            # plans per clip with an L-BFGS reference
     joint_max_frames: Optional[int] = None
@@ -93,7 +100,7 @@ class BenchSettings:
     @classmethod
     def quick_defaults(cls) -> Dict[str, Any]:
         return {'clips': 2, 'cycles': 8, 'reference_every': 4, 'reference_iterations': 15,
-                'joint_reference_iterations': 15,
+                'joint_reference_iterations': 15, 'person_free_reference_iterations': 15,
                 'joint_clips': 1, 'joint_references': 1, 'joint_max_frames': 150,
                 'limit_repeats': 5, 'paper_predict_cycles': 3, 'paper_goal_cycles': 2}
 
@@ -257,12 +264,14 @@ def _run(settings: BenchSettings, progress) -> Dict[str, Any]:
                  f'{goal_refs[-1]["iterations"]} iterations')
     joint_refs, joint_refs_free = [], []
     joint_reference = cycles.reference_config(base, s.joint_reference_iterations)
+    person_free_reference = cycles.reference_config(base, s.person_free_reference_iterations)
     for n, problem in enumerate(joint.problems):
         joint_refs.append(cycles.solve_joint_reference(predictor, robot, problem, joint_reference,
                                                        ROBOT_FRAME))
         # The person pushed by c_j too: a lower bound the plan's rule (the robot yields)
         # does not seek, kept beside the plan's own problem.
-        joint_refs_free.append(cycles.solve_joint_reference(predictor, robot, problem, reference,
+        joint_refs_free.append(cycles.solve_joint_reference(predictor, robot, problem,
+                                                            person_free_reference,
                                                             ROBOT_FRAME, person_free=True))
         progress(f'reference joint {n + 1}/{len(joint.problems)}: L-BFGS '
                  f'{joint_refs[-1]["ms"]:.0f} ms, {joint_refs[-1]["iterations"]} iterations '
@@ -452,12 +461,15 @@ def _notes(s: BenchSettings, report, source, goal_clips) -> List[str]:
         f"{d['reference_joint']['network_mismatch_max'] or 0:.1e}) and solved by L-BFGS "
         f"(max_iterations {s.reference_iterations}, for a plan {s.joint_reference_iterations}; "
         f"no wall time) from a cold start, after "
-        f"all timed cycles; a plan's problem is its robot's trajectory against the person as "
+        f"all timed cycles ({_converged(d['reference_goal']['status'])} of "
+        f"{c['goal_references']} goal references converged, "
+        f"{_converged(d['reference_joint']['status'])} of {c['joint_references']} plans'); "
+        f"a plan's problem is its robot's trajectory against the person as "
         f"the plan held them ({d['reference_joint']['person_held']} of "
         f"{c['joint_references']}: human_robot.human_share 0, the robot yields), and "
         f"details.reference_joint_person_free has the joint problem of delta and x (the person "
         f"pushed by c_j too, a lower bound the plan does not seek; max_iterations "
-        f"{s.reference_iterations}): cost_ratio "
+        f"{s.person_free_reference_iterations}): cost_ratio "
         f"{_f(d['reference_joint_person_free']['cost_ratio'])}, speedup "
         f"{_f(d['reference_joint_person_free']['speedup'])}",
         f"cost_ratio: median over those problems of (the online cycle's final cost, warm-started "
@@ -499,6 +511,10 @@ def _notes(s: BenchSettings, report, source, goal_clips) -> List[str]:
                      f'L-BFGS capped at {s.reference_iterations} iterations, one shortened '
                      'joint clip); its figures are not the benchmark')
     return notes
+
+
+def _converged(status: Dict[str, int]) -> int:
+    return int(status.get('converged', 0))
 
 
 def _f(value) -> str:
