@@ -730,6 +730,8 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
                     v, best_v, best_ev, best_cost = trial, trial, ev, value
                     mu = max(mu * picked / 3, MU_MIN)
                     break
+                if mu >= MU_MAX:
+                    break       # a retry would try the same candidates again
                 mu = min(mu * (BLOCK_DAMPINGS[-1] if block is not None else 1.0) * MU_GROWTH,
                          MU_MAX)
             if waited:

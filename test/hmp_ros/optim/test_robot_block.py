@@ -1,6 +1,7 @@
 """The numpy robot block against MotionProblem.evaluate, autograd and the generic rows."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -142,3 +143,22 @@ def test_applies_to_robot_blocks_only(walker_crossing, key_points):
         human_states=problem._fixed_human['states'])) is None
     with pytest.raises(ValueError, match='robot block'):
         RobotBlockCost(joint)
+
+
+def test_a_robot_at_rest_at_its_goal_stops_once_the_damping_is_at_its_cap(walker_crossing,
+                                                                          key_points):
+    # Far from the person and already at its goal, the robot's cost is zero and no
+    # step lowers it: the damping grows to MU_MAX, where a retry would try the same
+    # candidates again, so the solve stops there instead of at MAX_RETRIES.
+    c = dict(walker_crossing)
+    c['robot_start'] = np.array([20.0, 20.0, 0.0])
+    c['robot_goal'] = c['robot_start'][:2]
+    problem = crossing_problem(c, key_points)
+    result = problem.solve()
+    assert result.status == 'stalled' and result.iterations == 1     # the step refused
+    assert result.cost_final == pytest.approx(0.0, abs=1e-12)
+    damping = problem.config.solver.damping
+    growth = gauss_newton.BLOCK_DAMPINGS[-1] * gauss_newton.MU_GROWTH
+    trials = 1 + math.ceil(math.log(gauss_newton.MU_MAX / damping) / math.log(growth))
+    assert trials < gauss_newton.MAX_RETRIES
+    assert result.evaluations == 1 + trials       # the linearisation, then the trials
