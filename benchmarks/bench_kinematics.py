@@ -1,4 +1,12 @@
-"""Key points of N states: batched torch FK against Pinocchio, one call each."""
+"""Forward kinematics side by side.
+
+    .venv/bin/python benchmarks/bench_kinematics.py [--states N]   # batched torch FK against Pinocchio
+    .venv/bin/python benchmarks/bench_kinematics.py --levels       # by tree level against joint by joint
+
+``--levels``: the package's FK (one batched product per level of the tree)
+against the chain joint by joint (one product per joint, as it was), at the
+sizes the online solver uses, forward and forward + backward.
+"""
 
 import argparse
 import sys
@@ -9,15 +17,54 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.timing import compare, report  # noqa: E402
-from hmp_ros.kinematics import HumanModel  # noqa: E402
+from hmp_ros import state as state_layout  # noqa: E402
+from hmp_ros.kinematics import _PARENT_INDEX, HumanModel, forward_kinematics  # noqa: E402
+
+LEVEL_SHAPES = ((1, 66), (30, 66), (3, 30, 66), (8, 30, 66))
+
+
+def joint_by_joint(states: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+    """The chain one joint at a time (the package's FK before 2026-12-18)."""
+    base_pos, rot = state_layout.rotation_matrices(states, 'expmap')
+    frames, positions = [rot[..., 0, :, :]], [base_pos]
+    for i, parent in enumerate(_PARENT_INDEX):
+        parent_rot = frames[parent]
+        positions.append(positions[parent] + (parent_rot @ offsets[..., i, :, None])[..., 0])
+        frames.append(parent_rot @ rot[..., i + 1, :, :])
+    return torch.stack(positions, dim=-2)
+
+
+def levels(repeats: int) -> None:
+    offsets = torch.as_tensor(HumanModel.default().offset_array, dtype=torch.float32)
+    print(f'forward kinematics, float32, medians of {repeats} interleaved calls')
+    for shape in LEVEL_SHAPES:
+        x = torch.randn(*shape, generator=torch.Generator().manual_seed(0))
+        assert float((joint_by_joint(x, offsets) - forward_kinematics(x, offsets)).abs().max()) < 1e-5
+        xg = x.clone().requires_grad_()
+        m = compare({
+            'joints': lambda: joint_by_joint(x, offsets),
+            'levels': lambda: forward_kinematics(x, offsets),
+            'joints_backward': lambda: joint_by_joint(xg, offsets).sum().backward(),
+            'levels_backward': lambda: forward_kinematics(xg, offsets).sum().backward(),
+        }, repeats=repeats)
+        print(f'  states {str(shape):<13} forward {m["levels"] * 1e3:5.2f} against '
+              f'{m["joints"] * 1e3:5.2f} ms ({m["joints"] / m["levels"]:.2f} x), with backward '
+              f'{m["levels_backward"] * 1e3:5.2f} against {m["joints_backward"] * 1e3:5.2f} ms '
+              f'({m["joints_backward"] / m["levels_backward"]:.2f} x)')
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--states', type=int, default=3000)
     parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--levels', action='store_true',
+                        help='by tree level against joint by joint, at the solver\'s sizes')
+    parser.add_argument('--repeats', type=int, default=41)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    if args.levels:
+        levels(args.repeats)
+        return
     human = HumanModel.from_urdf_string(HumanModel.default().to_urdf())
     states = np.random.default_rng(0).uniform(-np.pi, np.pi, (args.states, 66))
     ours, reference = human.joint_positions(states), human.pinocchio_joint_positions(states)

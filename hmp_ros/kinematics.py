@@ -38,6 +38,39 @@ def _import_pinocchio():
     return pinocchio
 
 
+def _depth_levels():
+    """The joints by depth in the tree: per level, (joint indices, each one's parent's
+    slot in the level before, the joints' rotation slots); level 0 is the base alone.
+    Also the order that puts the levels' positions back into base + JOINTS order."""
+    depth = {0: 0}
+    for i, parent in enumerate(_PARENT_INDEX):
+        depth[i + 1] = depth[parent] + 1    # JOINTS lists every parent before its children
+    levels, previous = [], [0]
+    for d in range(1, max(depth.values()) + 1):
+        nodes = [n for n in range(1, len(_PARENT_INDEX) + 1) if depth[n] == d]
+        levels.append((torch.tensor([n - 1 for n in nodes]),
+                       torch.tensor([previous.index(_PARENT_INDEX[n - 1]) for n in nodes]),
+                       torch.tensor(nodes)))
+        previous = nodes
+    order = [0] + [int(n) for _, _, nodes in levels for n in nodes]
+    return tuple(levels), torch.tensor([order.index(n) for n in range(len(order))])
+
+
+# The 20 joints in six levels of the tree: one batched product per level instead of
+# one per joint. At the online solver's sizes (1-5 x 30 states) the per-joint loop
+# was mostly the dispatch of 3 x 3 products: side by side 1.4-1.7 x slower, forward
+# and backward (benchmarks/bench_kinematics.py --levels).
+_LEVELS, _LEVEL_ORDER = _depth_levels()
+_LEVELS_ON: Dict[torch.device, tuple] = {}
+
+
+def _levels_on(device: torch.device):
+    if device not in _LEVELS_ON:
+        _LEVELS_ON[device] = (tuple(tuple(t.to(device) for t in level) for level in _LEVELS),
+                              _LEVEL_ORDER.to(device))
+    return _LEVELS_ON[device]
+
+
 def forward_kinematics(states: torch.Tensor, offsets: torch.Tensor,
                        representation: str = 'expmap') -> torch.Tensor:
     """(..., 66) states and (..., 20, 3) offsets -> (..., 21, 3) positions.
@@ -46,13 +79,17 @@ def forward_kinematics(states: torch.Tensor, offsets: torch.Tensor,
     of different subjects is one call: states (B, T, 66), offsets (B, 1, 20, 3).
     """
     base_pos, rot = state_layout.rotation_matrices(states, representation)
-    frames = [rot[..., 0, :, :]]
-    positions = [base_pos]
-    for i, parent in enumerate(_PARENT_INDEX):
-        parent_rot = frames[parent]
-        positions.append(positions[parent] + (parent_rot @ offsets[..., i, :, None])[..., 0])
-        frames.append(parent_rot @ rot[..., i + 1, :, :])
-    return torch.stack(positions, dim=-2)
+    levels, order = _levels_on(rot.device)
+    frames = rot[..., :1, :, :]
+    positions = [base_pos[..., None, :]]
+    last = len(levels) - 1
+    for level, (joints, parents, nodes) in enumerate(levels):
+        parent_rot = frames.index_select(-3, parents)
+        positions.append(positions[-1].index_select(-2, parents)
+                         + (parent_rot @ offsets.index_select(-2, joints)[..., None])[..., 0])
+        if level < last:        # the last level's frames have no children
+            frames = parent_rot @ rot.index_select(-3, nodes)
+    return torch.cat(positions, dim=-2).index_select(-2, order)
 
 
 def key_points_from_positions(positions: torch.Tensor) -> torch.Tensor:

@@ -114,3 +114,31 @@ def _ancestors(key_point):
         found.append(joint)
         joint = JOINT_PARENT[joint]
     return found
+
+
+def test_level_by_level_kinematics_is_the_chain_joint_by_joint_with_its_gradient():
+    # The FK runs one product per level of the tree; a plain walk down the chain,
+    # joint by joint, must give the same positions and the same gradient, also with
+    # per-subject offsets broadcast over time.
+    from hmp_ros.kinematics import _PARENT_INDEX, forward_kinematics
+
+    def chain(states, offsets):
+        base, rot = state_layout.rotation_matrices(states, 'expmap')
+        frames, positions = [rot[..., 0, :, :]], [base]
+        for i, parent in enumerate(_PARENT_INDEX):
+            positions.append(positions[parent] + (frames[parent] @ offsets[..., i, :, None])[..., 0])
+            frames.append(frames[parent] @ rot[..., i + 1, :, :])
+        return torch.stack(positions, dim=-2)
+
+    gen = torch.Generator().manual_seed(3)
+    offsets = torch.as_tensor(HumanModel.default().offset_array)
+    per_subject = offsets * (1 + 0.1 * torch.rand(2, 1, 20, 1, generator=gen, dtype=torch.float64))
+    for off in (offsets, per_subject):
+        states = torch.randn(2, 5, 66, generator=gen, dtype=torch.float64, requires_grad=True)
+        weights = torch.randn(2, 5, 21, 3, generator=gen, dtype=torch.float64)
+        ours = forward_kinematics(states, off)
+        (grad_ours,) = torch.autograd.grad((ours * weights).sum(), states)
+        theirs = chain(states, off)
+        (grad_theirs,) = torch.autograd.grad((theirs * weights).sum(), states)
+        torch.testing.assert_close(ours, theirs, rtol=0, atol=1e-12)
+        torch.testing.assert_close(grad_ours, grad_theirs, rtol=0, atol=1e-11)
