@@ -58,7 +58,7 @@ def _depth_levels():
 
 # The 20 joints in six levels of the tree: one batched product per level instead of
 # one per joint. At the online solver's sizes (1-5 x 30 states) the per-joint loop
-# was mostly the dispatch of 3 x 3 products: side by side 1.4-1.7 x slower, forward
+# was mostly the dispatch of 3 x 3 products: side by side 1.3-1.7 x slower, forward
 # and backward (benchmarks/bench_kinematics.py --levels).
 _LEVELS, _LEVEL_ORDER = _depth_levels()
 _LEVELS_ON: Dict[torch.device, tuple] = {}

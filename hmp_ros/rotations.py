@@ -70,9 +70,8 @@ def _np_quat_to_expmap(quat: np.ndarray) -> np.ndarray:
     w, xyz = quat[..., 0], quat[..., 1:]
     sin_half = np.sqrt(np.einsum('...i,...i->...', xyz, xyz))
     small = sin_half < 1e-8
-    with np.errstate(divide='ignore', invalid='ignore'):
-        scale = np.where(small, 2.0 / np.maximum(w, _EPS),
-                         2 * np.arctan2(sin_half, w) / np.where(small, 1.0, sin_half))
+    scale = np.where(small, 2.0 / np.maximum(w, _EPS),
+                     2 * np.arctan2(sin_half, w) / np.where(small, 1.0, sin_half))
     return xyz * scale[..., None]
 
 

@@ -76,8 +76,8 @@ class BenchSettings:
     joint_budget: float = 0.08           # s per plan
     # Every n-th goal cycle gets an L-BFGS reference, run to convergence: capped at 100
     # iterations, 72 of 154 references stopped short (2026-12-18), and on 11 sampled
-    # problems the converged cost was 0.87 x the capped one at the median (up to 467-922
-    # iterations, 15-30 s each); so fewer references, each converged.
+    # problems the converged cost was 0.87 x the capped one at the median (the capped ones
+    # converged after 111-922 iterations, 3-29 s each); so fewer references, each converged.
     reference_every: int = 15
     reference_iterations: int = 1000
     # A plan's own problem (the robot alone, 180 variables, stiff hinges): L-BFGS
