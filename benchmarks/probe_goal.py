@@ -40,6 +40,8 @@ def main(argv=None) -> int:
     parser.add_argument('--content', default='walk')
     parser.add_argument('--config', type=Path, default=None,
                         help='optimisation YAML for the node (default: its own default)')
+    parser.add_argument('--late-answers', default=None, choices=('continued', 'own_history'),
+                        help="the node's late_answers (default: its own default)")
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
@@ -71,6 +73,8 @@ def main(argv=None) -> int:
             tar.extractall(tmp, members=[tar.getmember(n) for n in names], filter='data')
             motions = dataset.load_motions([Path(tmp) / n for n in names], progress=False)
     extra = [] if args.config is None else ['-p', f'config:={args.config.resolve()}']
+    if args.late_answers is not None:
+        extra += ['-p', f'late_answers:={args.late_answers}']
     node = subprocess.Popen([sys.executable, '-m', 'hmp_ros_nodes.predictor_node', '--ros-args',
                              '-p', 'optimise:=true', '-p', 'rate_hz:=30.0', '-p', 'plan:=false']
                             + extra)
@@ -132,9 +136,11 @@ def main(argv=None) -> int:
         node.terminate()
         node.wait(timeout=10)
     errors, answered, solved = [], set(), []
+    continued = 0
     for blob in raw:
         msg = deserialize_message(blob, MarkerArray)
         marker = next(m for m in msg.markers if m.id == wrist)
+        continued += int(len(marker.points) < 30)
         stamp = marker.header.stamp.sec * 10**9 + marker.header.stamp.nanosec
         if stamp in goals and marker.points:
             p = marker.points[-1]
@@ -151,8 +157,10 @@ def main(argv=None) -> int:
           f'{fraction:.1%}; end-of-horizon wrist to goal: median {median_cm(errors)}, p95 '
           f'{np.percentile(errors, 95) * 100:.1f} cm ({len(errors)} predictions: '
           f'{int(solved.sum())} solved in their own cycle, median {median_cm(errors[solved])}; '
-          f'{int((~solved).sum())} answered late with the newest delta carried on, median '
+          f'{int((~solved).sum())} answered late, median '
           f'{median_cm(errors[~solved])})')
+    # Late answers continued from a newer cycle start after the frames observed meanwhile.
+    print(f'probe: late answers continued from a newer cycle: {continued} of {len(raw)}')
     return 0
 
 

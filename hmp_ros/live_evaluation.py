@@ -32,7 +32,9 @@ horizon). Bag frames and predicted points are matched to those times within
 ``tolerance_ns`` (0.5 ms: captures stamped at 0.0333333 s steps drift from
 the exact 1/30 s grid by well under that). A prediction whose future runs
 past the end of the bag is **skipped** (counted as ``beyond_end``), so every
-method is scored on whole windows at every horizon, as offline.
+method is scored on whole windows at every horizon, as offline. So is one
+whose first point is more than a frame after its stamp (``continued``: a late
+answer taken from a newer cycle's prediction, :mod:`hmp_ros.late_answers`).
 
 Robot plans. Each ``nav_msgs/Path`` pose (the current pose at the header
 stamp, then one per predicted step) is compared with the person's true key
@@ -322,6 +324,12 @@ class LiveEvaluation:
                 skipped[why] += 1
                 continue
             network = plain.get(stamp, published.get(stamp))
+            if network.times_ns[0] > NS_PER_S / self.rate + self.tolerance_ns:
+                # A late answer continued from a newer cycle (hmp_ros.late_answers):
+                # made after the frames it leaves out were observed, not a forecast
+                # from this window's history.
+                skipped['continued'] += 1
+                continue
             rows = self._predicted_rows(network, window)
             if rows is None:
                 skipped['short_prediction'] += 1

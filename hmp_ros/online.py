@@ -87,6 +87,7 @@ from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 
+from . import late_answers as late_answer_modes
 from . import limits
 from . import rotations
 from . import state as state_layout
@@ -163,6 +164,10 @@ class Prediction:
     reason: str = ''               # why it is not optimised (or why the solve fell back)
     network_states_urdf: Optional[np.ndarray] = None   # (T, 66): the network's own prediction
     goal_error: Optional[float] = None   # m, goal key point at the last step to the goal
+    # A late frame's answer continued from a newer cycle's prediction (hmp_ros.late_answers):
+    # that cycle's newest stamp; its frames then start after the observed ones. None: a
+    # prediction from this frame's own history.
+    continued_from_ns: Optional[int] = None
 
     @property
     def horizon(self) -> int:
@@ -329,14 +334,17 @@ class OnlinePredictor:
     set; ``goal_key_point``: the key point a goal is for; ``max_gap``:
     seconds between two states beyond which the history restarts;
     ``max_base_speed`` (m/s) and ``max_joint_speed`` (rad/s): speeds beyond
-    which a state is dropped as too fast (defaults: :mod:`hmp_ros.limits`).
+    which a state is dropped as too fast (defaults: :mod:`hmp_ros.limits`);
+    ``late_answer_mode``: how :meth:`step_with_late` answers the frames a cycle
+    missed, ``'continued'`` or ``'own_history'`` (:mod:`hmp_ros.late_answers`).
     """
 
     def __init__(self, predictor: MotionPredictor, human: Optional[HumanModel] = None,
                  horizon: int = DEFAULT_HORIZON, config: Optional[OptimizationConfig] = None,
                  optimise: bool = False, goal_key_point: str = 'rWrist', max_gap: float = 0.5,
                  max_base_speed: float = limits.MAX_BASE_SPEED,
-                 max_joint_speed: float = limits.MAX_JOINT_SPEED):
+                 max_joint_speed: float = limits.MAX_JOINT_SPEED,
+                 late_answer_mode: str = 'continued'):
         if not isinstance(predictor, MotionPredictor):
             raise TypeError(f'predictor must be a MotionPredictor, got {type(predictor).__name__}')
         self.predictor = predictor
@@ -361,6 +369,7 @@ class OnlinePredictor:
                 raise ValueError(f'{name} must be a positive number, got {value!r}')
         self.max_base_speed = float(max_base_speed)
         self.max_joint_speed = float(max_joint_speed)
+        self.late_answer_mode = late_answer_modes.check_mode(late_answer_mode)
         self.scene: Optional[Scene] = None
         self._tracks: Dict[str, _Track] = {}
         self._lock = threading.RLock()
@@ -869,9 +878,16 @@ class OnlinePredictor:
         network passes: their histories ride in its encoder pass and their rows in
         its first decoder pass (the solver's, when it optimises), which costs
         far less than a pass of their own. Where a cycle cannot carry them they
-        get that pass after all; the answers are the same either way."""
+        get that pass after all; the answers are the same either way.
+
+        That is the ``late_answer_mode`` ``'own_history'``. With ``'continued'``
+        (the default) the frames less than the horizon behind this cycle's get
+        the part of its prediction in their horizon instead, at no cost
+        (:mod:`hmp_ros.late_answers`); only older ones take the passes."""
         grid, history_urdf = self.history(person)
         newest = int(grid[-1])
+        continued_stamps, late_stamps = late_answer_modes.split_late(
+            late_stamps, newest, self.horizon, self.frame_ns, self.late_answer_mode)
         with self._lock:
             track = self._tracks[person]
             goal, goal_index, scene = track.goal, track.goal_index, self.scene
@@ -947,8 +963,22 @@ class OnlinePredictor:
                                 key_points, optimised, fell_back, solve_time, predict_time,
                                 newest, self.rate, age, warm_started, warm_shift, summary, reason,
                                 state_layout.expmap_to_urdf(network.numpy()), goal_error)
-        return prediction, self._late_answers(late_ends, late_histories, late_deltas, late_states,
-                                              predict_time, now_ns)
+        late = self._late_answers(late_ends, late_histories, late_deltas, late_states,
+                                  predict_time, now_ns)
+        return prediction, late + self.continued_answers(prediction, continued_stamps, now_ns)
+
+    def continued_answers(self, prediction: Prediction, stamps: Sequence[int],
+                          now_ns: Optional[int] = None) -> List[Prediction]:
+        """Late answers for ``stamps`` continued from ``prediction``, a cycle's
+        prediction of a newer frame of the same person (:mod:`hmp_ros.late_answers`),
+        oldest first, with their goal error to the person's goal."""
+        if not stamps:
+            return []
+        person = prediction.person
+        goal = self.goal(person)
+        index = self.goal_key_index(person) if goal is not None else None
+        return late_answer_modes.continued_answers(prediction, stamps, self.horizon,
+                                                   self.frame_ns, now_ns, goal, index)
 
     def _late_answers(self, ends, histories: Optional[np.ndarray], deltas,
                       states: Optional[torch.Tensor], predict_time: float,

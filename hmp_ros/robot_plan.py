@@ -36,6 +36,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import torch
 
+from . import late_answers
 from . import state as state_layout
 from .model.predictor import PreparedRollout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
@@ -215,10 +216,12 @@ class JointPlanner:
         soon as it is final, before the robot's solve when the person does not
         yield to the robot (``human_robot.human_share`` 0, the default: their
         prediction then does not depend on the plan), so that a caller can
-        publish it without waiting for the robot. ``late`` holds the network's
-        predictions (the online horizon) for ``late_stamps``, earlier frames of
-        the person still owed an answer (:meth:`OnlinePredictor.late_stamps`),
-        computed in the same network pass as the plan's own, oldest first.
+        publish it without waiting for the robot. ``late`` holds the answers
+        (the online horizon) for ``late_stamps``, earlier frames of the person
+        still owed an answer (:meth:`OnlinePredictor.late_stamps`), oldest
+        first, as the online predictor's ``late_answer_mode`` makes them
+        (:mod:`hmp_ros.late_answers`): continued from the person's prediction, or
+        from their own histories in the same network pass as the plan's own.
         Raises :class:`PlannerNotReady` when :meth:`ready` is False.
         """
         ok, why = self.ready(now_ns)
@@ -232,7 +235,8 @@ class JointPlanner:
             budget = max(budget - (time.perf_counter() - start), MIN_SOLVE_SHARE * budget)
         config = self.config.with_solver(wall_time=budget)
         init = self._warm_init(cycle)
-        handed = None if on_human is None else (lambda human: on_human(human, cycle.late))
+        handed = None if on_human is None else (lambda human: on_human(
+            human, cycle.late + self.online.continued_answers(human, cycle.continued, now_ns)))
         if self.config.human_robot.human_share == 0:
             human, result, solve_time, rows, robot_budget = self._plan_person_first(
                 cycle, config, init, handed)
@@ -254,6 +258,10 @@ class JointPlanner:
         dtype = predictor.dtype
         start = time.perf_counter()
         late: List[Prediction] = []
+        # With late_answers 'continued' most late frames take the person's prediction
+        # once it is final (OnlinePredictor.continued_answers), not rows of this pass.
+        continued, late_stamps = late_answers.split_late(
+            late_stamps, int(grid[-1]), online.horizon, online.frame_ns, online.late_answer_mode)
         ends, late_histories = online.histories_at([(self.person, int(s)) for s in late_stamps])
         deltas = online.late_deltas(ends)
         rollout = PreparedRollout(predictor, history, companions=late_histories)
@@ -288,7 +296,7 @@ class JointPlanner:
         robot_task = RobotTask(self.robot, self._state.q, goal=self._goal, frame=self.frame,
                                step_time=1.0 / online.rate)
         return _Cycle(int(now_ns), int(grid[-1]), self._state, self._goal, task, robot_task,
-                      network, network_points, predict_time, late)
+                      network, network_points, predict_time, late, continued)
 
     def _warm_init(self, cycle: '_Cycle') -> Optional[Dict[str, torch.Tensor]]:
         """The previous plan shifted by the frames the history advanced, moved to
@@ -460,3 +468,4 @@ class _Cycle:
     network_points: torch.Tensor     # (T, 9, 3) its key points
     predict_time: float
     late: List[Prediction] = field(default_factory=list)   # of the late frames, oldest first
+    continued: List[int] = field(default_factory=list)     # late frames continued from the person's

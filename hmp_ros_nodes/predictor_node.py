@@ -29,8 +29,10 @@ flagged in ``/diagnostics`` with the plan's predicted clearance.
 
 Prediction and planning are timer cycles of their own, off the
 subscriptions (which only buffer), each on the newest data (no backlog;
-the prediction cycles missed while a plan was being made, one frame per
-1 / rate_hz, are answered in one batched pass of the network); torch uses
+the prediction cycles missed while a cycle ran late, one frame per
+1 / rate_hz, are answered with the part of the newest prediction in their
+horizon, ``late_answers`` ``continued``, or each from its own history in one
+batched pass of the network, ``own_history``; :mod:`hmp_ros.late_answers`); torch uses
 ``threads`` intra-op threads (1 by default: a robot's computer runs other
 processes, and one thread per solve keeps the cycle time steady under load). The logic is :class:`hmp_ros.online.OnlinePredictor`
 and :class:`hmp_ros.robot_plan.JointPlanner`; this node converts messages and
@@ -249,6 +251,13 @@ class PredictorNode(Node):
             type=ParameterType.PARAMETER_STRING,
             description=f'Optimiser: one of {", ".join(SOLVER_METHODS)} (lbfgs: the reference).',
             read_only=True))
+        self._declare('late_answers', 'continued', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='How frames a cycle missed are answered: continued (the part of the '
+                        'newest prediction in their horizon, its first point after the '
+                        'observed frames; no cost) or own_history (each from its own history '
+                        'in the cycle\'s passes: about a third of a pass per frame).',
+            read_only=True))
         self._declare('threads', 1, ParameterDescriptor(
             type=ParameterType.PARAMETER_INTEGER,
             description='Torch intra-op threads (1: steady cycle times beside other processes).',
@@ -303,7 +312,8 @@ class PredictorNode(Node):
         try:
             self._online = OnlinePredictor(predictor, HumanModel.default(), int(param('horizon')),
                                            config, bool(param('optimise')),
-                                           str(param('goal_key_point')))
+                                           str(param('goal_key_point')),
+                                           late_answer_mode=str(param('late_answers')))
         except ValueError as err:
             raise PredictorNodeError(str(err)) from err
         if self._online.optimise:

@@ -82,6 +82,7 @@ def _predictor_parameters(context):
         'robot_frame': str,
         'odom_timeout': float,
         'solver': str,
+        'late_answers': str,
         'threads': int,
         'nice': int,
         'plan': bool,
@@ -156,6 +157,10 @@ def generate_launch_description():
                               description="the robot's base frame; empty: the node default"),
         DeclareLaunchArgument('odom_timeout', default_value='0.5',
                               description='seconds without odometry before the robot is stopped'),
+        DeclareLaunchArgument('late_answers', default_value='',
+                              description="frames a cycle missed: 'continued' (default: the "
+                                          "newest prediction's frames in their horizon) or "
+                                          "'own_history'"),
         DeclareLaunchArgument('solver', default_value='',
                               description="planner solver: 'gauss_newton' or 'lbfgs'; "
                                           'empty: the node default'),

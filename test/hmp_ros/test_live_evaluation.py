@@ -119,12 +119,17 @@ def test_windows_that_cannot_be_scored_are_skipped_and_counted(recording):
                              true_future(recording, 50), 0)
     live.trajectory_received(int(recording.stamps_ns[60]), TIMES[:10],  # too short for 1 s
                              true_future(recording, 60)[:10], 0)
+    # A late answer continued from the cycle two frames on: its points start at the
+    # third frame (the two before were observed when it was made), whole to 1 s.
+    live.trajectory_received(int(recording.stamps_ns[70]), TIMES[2:],
+                             true_future(recording, 70)[2:], 0)
     assert not live.trajectory_received(int(recording.stamps_ns[40]), TIMES,  # repeat
                                         true_future(recording, 40), 0)
     report = live.report()
     assert report['n_windows'] == 2
     assert report['live']['skipped'] == {'beyond_end': 1, 'short_history': 1,
-                                         'unknown_stamp': 1, 'short_prediction': 1}
+                                         'unknown_stamp': 1, 'short_prediction': 1,
+                                         'continued': 1}
     assert report['live']['duplicates'] == {'predicted': 1}
     assert 'skipped' in report['live']['beyond_end']
 

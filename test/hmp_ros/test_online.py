@@ -459,7 +459,8 @@ def _late_pair(network, motion, optimise):
     three frames on; the two frames before the newest are owed."""
     pair = []
     for _ in range(2):
-        online = OnlinePredictor(network, horizon=30, config=config(), optimise=optimise)
+        online = OnlinePredictor(network, horizon=30, config=config(), optimise=optimise,
+                                 late_answer_mode='own_history')
         fill(online, motion, 40)
         if optimise:
             plain = online.step()
@@ -503,7 +504,8 @@ def _standing_goal_cycle_and_late_answer(network, motion, cfg):
     """A person standing, a right-wrist goal well within reach (fully gated): the
     predictor, its goal cycle and the late answer carrying that cycle's delta."""
     still = np.repeat(motion[40:41], 80, axis=0)
-    online = OnlinePredictor(network, horizon=30, optimise=True, config=cfg)
+    online = OnlinePredictor(network, horizon=30, optimise=True, config=cfg,
+                             late_answer_mode='own_history')
     fill(online, still, 40)
     plain = online.step()
     wrist, pelvis = plain.key_points[-1, RWRIST], plain.key_points[-1, KEY_POINT_INDEX['pelvis']]
@@ -579,6 +581,59 @@ def test_late_frames_get_a_pass_of_their_own_when_the_solve_makes_none(network, 
     for got, want in zip(answers, expected):
         np.testing.assert_allclose(got.states_urdf, want.states_urdf, atol=1e-5)
         assert got.predict_time != prediction.predict_time
+
+
+def test_late_frames_are_continued_from_the_cycles_prediction_by_default(network, motion):
+    """late_answer_mode 'continued' (the default): an owed frame m frames behind
+    the cycle gets the cycle's first T - m frames, its first point m + 1 frames
+    after it, and the cycle's own passes carry nothing for it (its prediction is
+    step()'s to the bit)."""
+    (a, b), late = _late_pair(network, motion, True)
+    for online in (a, b):
+        online.late_answer_mode = 'continued'
+    alone = a.step()
+    prediction, answers = b.step_with_late(None, late)
+    np.testing.assert_array_equal(prediction.states_urdf, alone.states_urdf)
+    assert prediction.optimised
+    goal = b.goal()
+    assert [p.last_stamp_ns for p in answers] == late
+    for answer in answers:
+        behind = round((prediction.last_stamp_ns - answer.last_stamp_ns) / FRAME_NS)
+        keep = 30 - behind
+        assert behind in (1, 2) and answer.horizon == keep
+        assert answer.continued_from_ns == prediction.last_stamp_ns
+        np.testing.assert_array_equal(answer.stamps_ns, prediction.stamps_ns[:keep])
+        np.testing.assert_array_equal(answer.states_urdf, prediction.states_urdf[:keep])
+        np.testing.assert_array_equal(answer.key_points, prediction.key_points[:keep])
+        np.testing.assert_array_equal(answer.network_states_urdf,
+                                      prediction.network_states_urdf[:keep])
+        assert abs(answer.time_from_start_ns[0] - (behind + 1) * FRAME_NS) < 1e3
+        assert answer.optimised and answer.predict_time == 0.0
+        assert answer.goal_error == pytest.approx(
+            np.linalg.norm(prediction.key_points[keep - 1, RWRIST] - goal))
+    # The own-history answers of the same frames are other predictions.
+    b.late_answer_mode = 'own_history'
+    _, own = b.step_with_late(None, late)
+    assert all(p.continued_from_ns is None for p in own)
+    assert np.abs(own[0].key_points[-1] - answers[0].key_points[-1]).max() > 1e-4
+
+
+def test_late_frames_a_horizon_behind_get_their_own_history(network, motion):
+    """A frame as far behind as the horizon has none of the cycle's frames in its
+    horizon: it is answered from its own history, the nearer one is continued."""
+    online = OnlinePredictor(network, horizon=2)
+    fill(online, motion, 45)
+    newest = online.last_stamp()
+    late = [newest - 2 * round(FRAME_NS), newest - round(FRAME_NS)]
+    (own,) = online.predict_many(late[:1])
+    prediction, answers = online.step_with_late(None, late)
+    assert [p.last_stamp_ns for p in answers] == late
+    assert answers[0].continued_from_ns is None and answers[0].horizon == 2
+    np.testing.assert_allclose(answers[0].states_urdf, own.states_urdf, atol=1e-5)
+    assert answers[1].continued_from_ns == newest and answers[1].horizon == 1
+    np.testing.assert_array_equal(answers[1].states_urdf, prediction.states_urdf[:1])
+    with pytest.raises(ValueError, match='late answer mode'):
+        OnlinePredictor(network, late_answer_mode='newest')
 
 
 def test_the_preparation_phase_spares_the_next_cycle_its_linearisation(network, motion):
@@ -741,7 +796,7 @@ def test_a_deferred_cold_start_answers_late_frames_in_its_rollout(network, motio
     pair = []
     for _ in range(2):
         online = OnlinePredictor(network, horizon=30, config=config(cold_start='defer'),
-                                 optimise=True)
+                                 optimise=True, late_answer_mode='own_history')
         fill(online, motion, 43)
         online.set_goal(np.array([0.5, -0.3, 1.2]), 'rWrist')
         pair.append(online)

@@ -214,6 +214,7 @@ def test_late_frames_share_the_plans_network_pass(recording):
     """Frames of missed cycles handed to plan() come back with the person's
     prediction, equal to the predictor's own batched answer for them."""
     planner = planner_for(recording, horizon=60)
+    planner.online.late_answer_mode = 'own_history'
     now = feed(planner, recording, 50)
     planner.set_goal([3.0, 1.0])
     planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
@@ -231,12 +232,34 @@ def test_late_frames_share_the_plans_network_pass(recording):
         np.testing.assert_allclose(a.key_points, b.key_points, atol=1e-5)
 
 
+def test_late_frames_are_continued_from_the_plans_person_prediction(recording):
+    """late_answer_mode 'continued' (the default): frames of missed cycles come back
+    with the person's prediction, each the part of it in its own (online) horizon."""
+    planner = planner_for(recording, horizon=60)
+    now = feed(planner, recording, 50)
+    planner.set_goal([3.0, 1.0])
+    planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
+    late = planner.online.late_stamps(int(recording.stamps_ns[40]), int(1e9 / 10))
+    assert len(late) == 2
+    handed = []
+    planner.plan(now, on_human=lambda human, late: handed.append((human, late)), late_stamps=late)
+    human, got = handed[0]
+    assert [p.last_stamp_ns for p in got] == late
+    frame_ns = planner.online.frame_ns
+    for answer in got:
+        keep = planner.online.horizon - round((human.last_stamp_ns - answer.last_stamp_ns) / frame_ns)
+        assert answer.continued_from_ns == human.last_stamp_ns and answer.horizon == keep < 30
+        np.testing.assert_array_equal(answer.stamps_ns, human.stamps_ns[:keep])
+        np.testing.assert_array_equal(answer.states_urdf, human.states_urdf[:keep])
+
+
 def test_late_frames_that_carry_a_delta_share_the_plans_pass(recording):
     """With the person optimised toward a goal, late frames carry the newest
     solve's delta; a plan tick answers them in its own decoder pass, as
     predict_many would (with the delta, and the plain network beside it)."""
     human = HumanModel.from_urdf_string(recording.urdf)
-    online = OnlinePredictor.from_checkpoint(MODEL, human=human, optimise=True)
+    online = OnlinePredictor.from_checkpoint(MODEL, human=human, optimise=True,
+                                             late_answer_mode='own_history')
     robot = RobotModel.from_urdf(config_path('robot_mobile_base.urdf'), ['body'])
     planner = JointPlanner(online, robot, horizon=60)
     feed(planner, recording, 40)
