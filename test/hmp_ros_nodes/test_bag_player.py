@@ -345,7 +345,9 @@ def test_replay_evaluation_with_the_real_predictor(tmp_path):
     assert live['answered_fraction'] >= 0.6, (player.stdout, player.stderr, predictor_output)
     assert live['answered_frames'] == live['trajectories']   # every answer was for a frame
     assert report['n_windows'] >= 60 and live['windows']['optimised'] == 0
-    assert set(live['skipped']) <= {'beyond_end'}
+    # Frames the predictor answered late, continued from a newer cycle (its default
+    # late_answers), are not forecasts from their own window: skipped as such.
+    assert set(live['skipped']) <= {'beyond_end', 'continued'}
     assert live['latency']['trajectory']['p50_ms'] < 500
     offline = offline_network_forecast(LiveEvaluation.from_recording(read_human_bag(bag)),
                                        model, live['window_stamps_ns'])
