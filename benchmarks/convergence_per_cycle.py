@@ -97,6 +97,9 @@ def main(argv=None) -> int:
     parser.add_argument('--cycles', type=int, default=24, help='cycles per clip (24)')
     parser.add_argument('--reference-every', type=int, default=3, metavar='N',
                         help='an L-BFGS reference for every N-th cycle (3)')
+    parser.add_argument('--reference-iterations', type=int, default=1000, metavar='N',
+                        help="the L-BFGS references' iteration cap (1000, as hmp bench: capped at "
+                             '100, about half stopped short of convergence)')
     parser.add_argument('--setup', action='append', default=None, metavar='NAME:key=value,...',
                         help='a solver set-up (repeatable; default: carried, exact_1 .. exact_4)')
     parser.add_argument('--threads', type=int, default=1)
@@ -122,7 +125,8 @@ def main(argv=None) -> int:
         run = cycles.goal_cycles(predictor, clips, config, args.clips * args.cycles, HORIZON,
                                  args.reference_every, progress=lambda m: print(f'  {m}', flush=True),
                                  label=name)
-        ratios = cost_ratios(predictor, [run], cycles.reference_config(problem_config),
+        reference = cycles.reference_config(problem_config, args.reference_iterations)
+        ratios = cost_ratios(predictor, [run], reference,
                              known.setdefault(tuple(sorted(top.items())), {}))
         rows[name] = {
             'solver': dict(overrides), 'problem': top,

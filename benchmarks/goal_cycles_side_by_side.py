@@ -118,6 +118,9 @@ def main(argv=None) -> int:
     parser.add_argument('--budget', type=float, default=0.025, help='s per solve (0.025)')
     parser.add_argument('--reference-every', type=int, default=0, metavar='N',
                         help='cost_ratio of every N-th cycle against L-BFGS (0: off)')
+    parser.add_argument('--reference-iterations', type=int, default=1000, metavar='N',
+                        help="the L-BFGS references' iteration cap (1000, as hmp bench: capped at "
+                             '100, about half stopped short of convergence)')
     parser.add_argument('--setup', action='append', default=None, metavar='NAME:key=value,...',
                         help='instead of the four set-ups: solver overrides (repeatable); '
                              'the key prepare=0 turns the preparation phase off, native=false '
@@ -184,7 +187,8 @@ def main(argv=None) -> int:
         for name, r in runs.items():
             # Each set-up's own problems: another start or other weights are
             # another problem.
-            reference = cycles.reference_config(problems.get(name, OptimizationConfig.default()))
+            reference = cycles.reference_config(problems.get(name, OptimizationConfig.default()),
+                                                 args.reference_iterations)
             ratios = cost_ratios(predictors.get(name, predictor), r, reference,
                                  known if name not in predictors and name not in problems else {})
             result[name]['cost_ratio_median'] = float(np.median(ratios)) if ratios else None
