@@ -319,6 +319,33 @@ def test_predictions_follow_rate_hz_below_plan_rate_hz(context, checkpoint, moti
     assert ticked > 2 * made, (ticked, made)
 
 
+@pytest.mark.parametrize('mode', ['continued', 'own_history'])
+def test_frames_a_cycle_missed_are_answered_by_late_answers(context, checkpoint, motion, mode):
+    """A stream far faster than rate_hz 5: each cycle owes a frame per 0.2 s of
+    stamps. Continued (the default), their trajectories are the tail of the newest
+    prediction, starting after the frames observed since; with own_history each
+    is a whole horizon from its own frame."""
+    params = {} if mode == 'continued' else {'late_answers': mode}
+    with Running(context, checkpoint, horizon=15, rate_hz=5.0, plan=False, **params) as run:
+        run.stream(motion, 0, 32)
+        assert run.wait_for(lambda: run.node.predictions > 0)
+        last = run.stream(motion, 32, 40)
+        assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None)
+        with run.harness.lock:
+            cycles = {int(kv.value) for d in run.harness.diagnostics for kv in d.status[0].values
+                      if kv.key == 'last_prediction_stamp_ns'}
+            late = [t for t in run.harness.trajectories if stamp_ns(t.header.stamp) not in cycles]
+    assert late, 'no frame was answered late'
+    for traj in late:
+        first = traj.points[0].time_from_start
+        first_frames = round((first.sec * 1e9 + first.nanosec) / FRAME_NS)
+        if mode == 'continued':
+            # m frames behind the cycle: 15 - m points, the first m + 1 frames on
+            assert 1 <= len(traj.points) < 15 and first_frames == 16 - len(traj.points)
+        else:
+            assert len(traj.points) == 15 and first_frames == 1
+
+
 def test_startup_errors(context, checkpoint, tmp_path):
     with pytest.raises(PredictorNodeError, match='not found'):
         PredictorNode(context=context, parameter_overrides=[
@@ -339,6 +366,9 @@ def test_startup_errors(context, checkpoint, tmp_path):
     with pytest.raises(PredictorNodeError, match=r"'rate_hz' must be a double.*write 10\.0"):
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)), Parameter('rate_hz', value=10)])
+    with pytest.raises(PredictorNodeError, match='late answer mode'):
+        PredictorNode(context=context, parameter_overrides=[
+            Parameter('model_path', value=str(checkpoint)), Parameter('late_answers', value='newest')])
     with pytest.raises(PredictorNodeError, match="start must be one of history, network") as err:
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)), Parameter('start', value='cv')])
