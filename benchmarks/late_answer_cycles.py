@@ -95,7 +95,8 @@ def main(argv=None) -> int:
     print(f'goal cycles every {args.stride} frames, {args.budget * 1e3:.1f} ms solves, '
           f'{len(motions)} walks, 1 torch thread')
     for mode, r in results.items():
-        print(f'  {mode:12s} predict {pct(r["predict_ms"], 50):5.1f} / {pct(r["predict_ms"], 95):5.1f} ms'
+        print(f'  {mode:12s} predict {pct(r["predict_ms"], 50):5.1f} / '
+              f'{pct(r["predict_ms"], 95):5.1f} ms'
               f'  solve {pct(r["solve_ms"], 50):5.1f} / {pct(r["solve_ms"], 95):5.1f} ms'
               f'  cycle answers {pct(r["cycle_error"], 50, 100):.2f} cm'
               f'  late answers {pct(r["late_error"], 50, 100):.2f} cm (n {len(r["late_error"])})')

@@ -18,9 +18,10 @@ is the cycle's frame.
 solve's delta (carried as a warm start is) in the cycle's own passes: every
 answer a forecast from its own frame's history, as an evaluation that scores
 every frame wants. On a 2-core CPU each such frame adds about a third of a
-pass to the cycle (measured on the probe's walks: two late frames took a goal
-cycle from 44 to 72 ms at its median), so a cycle that runs late gets later
-and owes more frames.
+pass to the cycle (``benchmarks/late_answer_cycles.py`` on the probe's walks:
+with two owed frames a goal cycle's prediction and solve took 19.7 and
+50.6 ms at the median, against 10.1 and 34.9 ms continued), so a cycle that
+runs late gets later and owes more frames.
 
 Frames more than the horizon behind the cycle have no predicted frame left
 in their horizon; they get their own history in either mode.
@@ -29,14 +30,18 @@ in their horizon; they get their own history in either mode.
 from __future__ import annotations
 
 import dataclasses
-from typing import List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+if TYPE_CHECKING:       # online imports this module
+    from .online import Prediction
 
 LATE_ANSWER_MODES = ('continued', 'own_history')
 
 
 def check_mode(mode: str) -> str:
+    """``mode`` if it is one of :data:`LATE_ANSWER_MODES`, else ValueError."""
     if mode not in LATE_ANSWER_MODES:
         raise ValueError(f'the late answer mode must be one of {LATE_ANSWER_MODES}, got {mode!r}')
     return mode
@@ -61,9 +66,9 @@ def split_late(stamps: Sequence[int], newest_ns: int, horizon: int, frame_ns: fl
     return near, far
 
 
-def continued(prediction, stamp_ns: int, horizon: int, frame_ns: float,
+def continued(prediction: 'Prediction', stamp_ns: int, horizon: int, frame_ns: float,
               now_ns: Optional[int] = None, goal: Optional[np.ndarray] = None,
-              goal_index: Optional[int] = None):
+              goal_index: Optional[int] = None) -> 'Prediction':
     """The answer to late frame ``stamp_ns`` continued from ``prediction`` (a
     :class:`~hmp_ros.online.Prediction` of a newer frame): its frames up to
     ``stamp_ns`` + ``horizon`` frames. ``goal`` / ``goal_index``: the goal the
@@ -81,7 +86,8 @@ def continued(prediction, stamp_ns: int, horizon: int, frame_ns: float,
         goal_error = float(np.linalg.norm(key_points[-1, goal_index, :goal.size] - goal))
     network = prediction.network_states_urdf
     return dataclasses.replace(
-        prediction, stamps_ns=prediction.stamps_ns[:keep], states_urdf=prediction.states_urdf[:keep],
+        prediction, stamps_ns=prediction.stamps_ns[:keep],
+        states_urdf=prediction.states_urdf[:keep],
         key_points=key_points, solve_time=0.0, predict_time=0.0, last_stamp_ns=int(stamp_ns),
         age=0.0 if now_ns is None else (int(now_ns) - int(stamp_ns)) / 1e9,
         warm_started=False, warm_shift=0, solver=None,
@@ -91,9 +97,10 @@ def continued(prediction, stamp_ns: int, horizon: int, frame_ns: float,
         continued_from_ns=int(prediction.last_stamp_ns))
 
 
-def continued_answers(prediction, stamps: Sequence[int], horizon: int, frame_ns: float,
-                      now_ns: Optional[int] = None, goal: Optional[np.ndarray] = None,
-                      goal_index: Optional[int] = None) -> list:
+def continued_answers(prediction: 'Prediction', stamps: Sequence[int], horizon: int,
+                      frame_ns: float, now_ns: Optional[int] = None,
+                      goal: Optional[np.ndarray] = None,
+                      goal_index: Optional[int] = None) -> List['Prediction']:
     """:func:`continued` for each of ``stamps`` (oldest first)."""
     return [continued(prediction, s, horizon, frame_ns, now_ns, goal, goal_index)
             for s in sorted(int(s) for s in stamps)]

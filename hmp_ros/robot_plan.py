@@ -468,4 +468,5 @@ class _Cycle:
     network_points: torch.Tensor     # (T, 9, 3) its key points
     predict_time: float
     late: List[Prediction] = field(default_factory=list)   # of the late frames, oldest first
-    continued: List[int] = field(default_factory=list)     # late frames continued from the person's
+    # Late stamps answered from the person's prediction (late_answer_mode 'continued').
+    continued: List[int] = field(default_factory=list)

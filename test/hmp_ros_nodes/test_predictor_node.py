@@ -368,7 +368,8 @@ def test_startup_errors(context, checkpoint, tmp_path):
             Parameter('model_path', value=str(checkpoint)), Parameter('rate_hz', value=10)])
     with pytest.raises(PredictorNodeError, match='late answer mode'):
         PredictorNode(context=context, parameter_overrides=[
-            Parameter('model_path', value=str(checkpoint)), Parameter('late_answers', value='newest')])
+            Parameter('model_path', value=str(checkpoint)),
+            Parameter('late_answers', value='newest')])
     with pytest.raises(PredictorNodeError, match="start must be one of history, network") as err:
         PredictorNode(context=context, parameter_overrides=[
             Parameter('model_path', value=str(checkpoint)), Parameter('start', value='cv')])
