@@ -886,8 +886,7 @@ class OnlinePredictor:
         (:mod:`hmp_ros.late_answers`); only older ones take the passes."""
         grid, history_urdf = self.history(person)
         newest = int(grid[-1])
-        continued_stamps, late_stamps = late_answer_modes.split_late(
-            late_stamps, newest, self.horizon, self.frame_ns, self.late_answer_mode)
+        continued_stamps, late_stamps = self.split_late_stamps(late_stamps, newest)
         with self._lock:
             track = self._tracks[person]
             goal, goal_index, scene = track.goal, track.goal_index, self.scene
@@ -966,6 +965,14 @@ class OnlinePredictor:
         late = self._late_answers(late_ends, late_histories, late_deltas, late_states,
                                   predict_time, now_ns)
         return prediction, late + self.continued_answers(prediction, continued_stamps, now_ns)
+
+    def split_late_stamps(self, stamps: Sequence[int], newest_ns: int
+                          ) -> Tuple[List[int], List[int]]:
+        """(late stamps a cycle's prediction of ``newest_ns`` answers, late stamps
+        that need their own history), by :attr:`late_answer_mode`
+        (:func:`hmp_ros.late_answers.split_late`)."""
+        return late_answer_modes.split_late(stamps, newest_ns, self.horizon, self.frame_ns,
+                                            self.late_answer_mode)
 
     def continued_answers(self, prediction: Prediction, stamps: Sequence[int],
                           now_ns: Optional[int] = None) -> List[Prediction]:

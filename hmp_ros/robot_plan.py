@@ -36,7 +36,6 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import torch
 
-from . import late_answers
 from . import state as state_layout
 from .model.predictor import PreparedRollout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
@@ -260,8 +259,7 @@ class JointPlanner:
         late: List[Prediction] = []
         # With late_answers 'continued' most late frames take the person's prediction
         # once it is final (OnlinePredictor.continued_answers), not rows of this pass.
-        continued, late_stamps = late_answers.split_late(
-            late_stamps, int(grid[-1]), online.horizon, online.frame_ns, online.late_answer_mode)
+        continued, late_stamps = online.split_late_stamps(late_stamps, int(grid[-1]))
         ends, late_histories = online.histories_at([(self.person, int(s)) for s in late_stamps])
         deltas = online.late_deltas(ends)
         rollout = PreparedRollout(predictor, history, companions=late_histories)

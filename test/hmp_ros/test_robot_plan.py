@@ -210,16 +210,23 @@ def test_person_first_reaches_what_the_joint_block_solve_converges_to(recording)
     assert abs(a.human.goal_error - b.human.goal_error) < 0.005
 
 
-def test_late_frames_share_the_plans_network_pass(recording):
-    """Frames of missed cycles handed to plan() come back with the person's
-    prediction, equal to the predictor's own batched answer for them."""
+def _planner_owing_two_frames(recording, late_answer_mode):
+    """A planner 50 frames in, a robot goal and state, and the two frames it owes
+    since frame 40 at 10 Hz: (planner, now, late stamps)."""
     planner = planner_for(recording, horizon=60)
-    planner.online.late_answer_mode = 'own_history'
+    planner.online.late_answer_mode = late_answer_mode
     now = feed(planner, recording, 50)
     planner.set_goal([3.0, 1.0])
     planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
     late = planner.online.late_stamps(int(recording.stamps_ns[40]), int(1e9 / 10))
     assert len(late) == 2
+    return planner, now, late
+
+
+def test_late_frames_share_the_plans_network_pass(recording):
+    """Frames of missed cycles handed to plan() come back with the person's
+    prediction, equal to the predictor's own batched answer for them."""
+    planner, now, late = _planner_owing_two_frames(recording, 'own_history')
     handed = []
     planner.plan(now, on_human=lambda human, late: handed.append(late), late_stamps=late)
     got = handed[0]
@@ -235,12 +242,7 @@ def test_late_frames_share_the_plans_network_pass(recording):
 def test_late_frames_are_continued_from_the_plans_person_prediction(recording):
     """late_answer_mode 'continued' (the default): frames of missed cycles come back
     with the person's prediction, each the part of it in its own (online) horizon."""
-    planner = planner_for(recording, horizon=60)
-    now = feed(planner, recording, 50)
-    planner.set_goal([3.0, 1.0])
-    planner.set_state(now, planner.configuration_from_pose([0.5, 1.0, 0.0], 0.3))
-    late = planner.online.late_stamps(int(recording.stamps_ns[40]), int(1e9 / 10))
-    assert len(late) == 2
+    planner, now, late = _planner_owing_two_frames(recording, 'continued')
     handed = []
     planner.plan(now, on_human=lambda human, late: handed.append((human, late)), late_stamps=late)
     human, got = handed[0]
