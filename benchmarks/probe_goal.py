@@ -31,6 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from hmp_ros.late_answers import LATE_ANSWER_MODES  # noqa: E402
+from hmp_ros.online import DEFAULT_HORIZON  # noqa: E402  (the node's horizon, not set here)
+
 SHARED = ROOT.parent / 'shared' / 'data' / 'bandai-namco-2'
 
 
@@ -40,7 +43,7 @@ def main(argv=None) -> int:
     parser.add_argument('--content', default='walk')
     parser.add_argument('--config', type=Path, default=None,
                         help='optimisation YAML for the node (default: its own default)')
-    parser.add_argument('--late-answers', default=None, choices=('continued', 'own_history'),
+    parser.add_argument('--late-answers', default=None, choices=LATE_ANSWER_MODES,
                         help="the node's late_answers (default: its own default)")
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -140,7 +143,7 @@ def main(argv=None) -> int:
     for blob in raw:
         msg = deserialize_message(blob, MarkerArray)
         marker = next(m for m in msg.markers if m.id == wrist)
-        continued += int(len(marker.points) < 30)
+        continued += int(len(marker.points) < DEFAULT_HORIZON)
         stamp = marker.header.stamp.sec * 10**9 + marker.header.stamp.nanosec
         if stamp in goals and marker.points:
             p = marker.points[-1]
