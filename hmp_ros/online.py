@@ -168,6 +168,10 @@ class Prediction:
     # that cycle's newest stamp; its frames then start after the observed ones. None: a
     # prediction from this frame's own history.
     continued_from_ns: Optional[int] = None
+    # A late frame's answer bent by the newest solve's delta, carried on (not solved for
+    # this window): not ``optimised``, yet not the network's either, which is then in
+    # ``network_states_urdf``.
+    delta_carried: bool = False
 
     @property
     def horizon(self) -> int:
@@ -833,7 +837,8 @@ class OnlinePredictor:
                     points[i, -1, self.goal_key_index(person), :goal.size] - goal))
             out.append(Prediction(person, end + steps, urdf[i], points[i], False, False, 0.0,
                                   predict_time, end, self.rate, age, reason=reason,
-                                  network_states_urdf=network_urdf[i], goal_error=goal_error))
+                                  network_states_urdf=network_urdf[i], goal_error=goal_error,
+                                  delta_carried=deltas[i] is not None))
         return out
 
     def _not_ready_message(self, person: str) -> str:

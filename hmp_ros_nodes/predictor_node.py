@@ -14,8 +14,9 @@ its state comes from ``/robot/joint_states`` instead of ``/odom``. Everything mu
 count in ``/diagnostics``.
 
 At ``rate_hz`` it publishes the person's predicted future on
-``/human/predicted_trajectory`` (JointTrajectory; when optimised, the
-network's own prediction also on ``/human/network_trajectory``), its key
+``/human/predicted_trajectory`` (JointTrajectory; when optimised, or bent
+by a carried delta, the network's own prediction also on
+``/human/network_trajectory``), its key
 points on ``/human/predicted_key_points`` and its base on
 ``/human/predicted_path`` (nav_msgs/Path). At ``plan_rate_hz``, whenever a
 robot goal and a fresh robot state (received within ``odom_timeout``) are
@@ -699,18 +700,19 @@ class PredictorNode(Node):
         self._answered(prediction, now, prediction.reason or 'optimised')
 
     def _publish_prediction(self, prediction: Prediction, full: bool = True) -> None:
-        """The trajectory and its key points; with ``full`` also the network's and the
-        path (frames answered late get the first two only: building messages in
-        Python costs milliseconds)."""
+        """The trajectory and its key points; with ``full`` also the path and, when
+        optimised, the network's trajectory (frames answered late get the first two
+        only, building messages in Python costs milliseconds; but one bent by a
+        carried delta gets the network's too, so that a replay scores it as bent)."""
         self._trajectory_pub.publish(self.trajectory_message(prediction, self.fixed_frame))
-        if not full:
-            self._markers_pub.publish(self.key_point_markers(prediction, self.fixed_frame))
-            return
-        if prediction.optimised and prediction.network_states_urdf is not None:
+        bent = prediction.delta_carried or (full and prediction.optimised)
+        if bent and prediction.network_states_urdf is not None:
             self._network_pub.publish(arrays_to_joint_trajectory(
                 JointTrajectory, prediction.last_stamp_ns, prediction.time_from_start_ns,
                 prediction.network_states_urdf, STATE_NAMES, self.fixed_frame))
         self._markers_pub.publish(self.key_point_markers(prediction, self.fixed_frame))
+        if not full:
+            return
         states = prediction.states_urdf
         self._human_path_pub.publish(poses_to_path(
             PathMsg, prediction.stamps_ns, states[:, :3], states[:, 5], self.fixed_frame,

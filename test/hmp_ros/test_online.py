@@ -496,6 +496,10 @@ def test_late_frames_ride_in_the_cycle_passes(network, motion, optimise):
     if optimise:
         assert answers[0].reason.startswith('the newest solve')
         assert np.abs(answers[0].states_urdf - answers[0].network_states_urdf).max() > 1e-4
+    # Bent by the carried delta, not solved: flagged so that the node publishes the
+    # network's prediction beside it.
+    assert [p.delta_carried for p in answers] == [optimise] * len(answers)
+    assert not any(p.optimised for p in answers)
     # nothing owed: the same as step()
     assert b.step_with_late(None, [])[1] == []
 

@@ -74,8 +74,11 @@ class Harness(Node):
                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.lock = threading.Lock()
         self.trajectories, self.markers, self.diagnostics = [], [], []
+        self.network_trajectories = []
         self.create_subscription(JointTrajectory, '/human/predicted_trajectory',
                                  self._keep(self.trajectories), 10)
+        self.create_subscription(JointTrajectory, '/human/network_trajectory',
+                                 self._keep(self.network_trajectories), 10)
         self.create_subscription(MarkerArray, '/human/predicted_key_points',
                                  self._keep(self.markers), 10)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._keep(self.diagnostics), 50)
@@ -344,6 +347,39 @@ def test_frames_a_cycle_missed_are_answered_by_late_answers(context, checkpoint,
             assert 1 <= len(traj.points) < 15 and first_frames == 16 - len(traj.points)
         else:
             assert len(traj.points) == 15 and first_frames == 1
+
+
+def test_late_answers_bent_by_a_carried_delta_come_with_the_networks(context, checkpoint,
+                                                                     motion):
+    """own_history with a goal: a frame answered late carries the newest solve's
+    delta, so the network's own prediction of that frame is published beside it
+    on /human/network_trajectory (a replay then scores the late answer as bent,
+    not as the network's)."""
+    with Running(context, checkpoint, horizon=15, rate_hz=5.0, plan=False, optimise=True,
+                 late_answers='own_history') as run:
+        goal = PointStamped()
+        goal.header.frame_id = 'world'
+        goal.point.x, goal.point.y, goal.point.z = 0.4, -0.5, 1.3
+        run.harness.goal_pub.publish(goal)
+        assert run.wait_for(lambda: run.node.online.goal() is not None)
+        run.stream(motion, 0, 32)
+        assert run.wait_for(lambda: run.node.last_prediction is not None
+                            and run.node.last_prediction.optimised)
+        solved = run.node.last_prediction.last_stamp_ns
+        last = run.stream(motion, 32, 44)
+        assert run.wait_for(lambda: trajectory_for(run.harness, last) is not None)
+        with run.harness.lock:
+            cycles = {int(kv.value) for d in run.harness.diagnostics for kv in d.status[0].values
+                      if kv.key == 'last_prediction_stamp_ns'}
+            published = {stamp_ns(t.header.stamp): t for t in run.harness.trajectories}
+            network = {stamp_ns(t.header.stamp): t for t in run.harness.network_trajectories}
+    late = sorted(s for s in published if s > solved and s not in cycles)
+    assert late, 'no frame was answered late after the solved cycle'
+    for stamp in late:
+        assert stamp in network, f'late answer {stamp} has no network trajectory beside it'
+        bent = np.array([p.positions for p in published[stamp].points])
+        plain = np.array([p.positions for p in network[stamp].points])
+        assert bent.shape == plain.shape and np.abs(bent - plain).max() > 1e-6
 
 
 def test_startup_errors(context, checkpoint, tmp_path):
