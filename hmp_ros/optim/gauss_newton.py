@@ -165,6 +165,25 @@ class _Layout:
             return picked
         return torch.einsum('tk,mtc->mkc', self.basis.to(delta_rows.dtype), picked)
 
+    def rows_in_delta_units(self, rows: torch.Tensor) -> torch.Tensor:
+        """(m, n) rows over z -> the same over delta's own units (z's columns
+        divided by their channel's s): what a solve hands on, so that the next
+        one reads them right whatever its channel weights (they follow a gate)."""
+        return self._rows_per_channel(rows, divide=True)
+
+    def rows_in_z(self, rows: torch.Tensor) -> torch.Tensor:
+        """The inverse of :meth:`rows_in_delta_units`, for this layout's s."""
+        return self._rows_per_channel(rows, divide=False)
+
+    def _rows_per_channel(self, rows: torch.Tensor, divide: bool) -> torch.Tensor:
+        if self.scale is None or self.nz == 0:
+            return rows
+        s = self.scale.to(rows.dtype)
+        out = rows.clone()
+        block = out[:, :self.nz].reshape(rows.shape[0], self.knots, len(self.channels))
+        block.div_(s) if divide else block.mul_(s)
+        return out
+
     def largest_delta(self, dz: torch.Tensor) -> float:
         """The largest entry of delta's change for a change ``dz`` of z (flat): knots
         bound their interpolation, so the knots' values, in delta's units."""
@@ -551,9 +570,10 @@ def goal_rows_at(problem: 'MotionProblem', delta: torch.Tensor,
         return None
     z = layout.z_from_delta(torch.as_tensor(delta).detach().to(problem.dtype))
     try:      # non-finite rows raise _Fallback (_model_at)
-        return _linearise_goal_only(problem, layout, _Prior(layout, problem), z).rows
+        rows = _linearise_goal_only(problem, layout, _Prior(layout, problem), z).rows
     except _Fallback:
         return None
+    return layout.rows_in_delta_units(rows)
 
 
 def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor],
@@ -590,7 +610,7 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
     if goal_only and config.carries_goal_rows() and goal_rows is not None \
             and tuple(goal_rows.shape) == (problem._human_goal.numel(), layout.n) \
             and bool(torch.isfinite(goal_rows).all()):
-        carried = goal_rows.to(torch.float64)
+        carried = layout.rows_in_z(goal_rows.to(torch.float64))
     # Probes widen the start point's batch (a few ms on a 2-core CPU): only where
     # the budget has room for them (solver.carried_probes_min_budget).
     probes = config.carried_probes if config.wall_time is None \
@@ -786,8 +806,9 @@ def solve_gauss_newton(problem: 'MotionProblem', init: Mapping[str, torch.Tensor
         with torch.no_grad():
             best_ev = _detached(problem.evaluate(values))
         best_cost = float(best_ev.total)
-    if model_rows is not None and not bool(torch.isfinite(model_rows).all()):
-        model_rows = None
+    if model_rows is not None:
+        model_rows = layout.rows_in_delta_units(model_rows) \
+            if bool(torch.isfinite(model_rows).all()) else None
     return SolveResult(status, iterations, evaluations, time.perf_counter() - start, cost_initial,
                        best_cost, False, reason, values, _terms(best_ev), best_ev.aux,
                        model_rows, linearisations)

@@ -50,8 +50,9 @@ class SolveResult:
     variables: Variables   # detached solution (or the fallback)
     terms: Dict[str, float] = field(default_factory=dict)
     aux: Dict[str, torch.Tensor] = field(default_factory=dict)
-    # Gauss-Newton, goal-only problems: the goal rows (scaled residual Jacobian)
-    # at the returned variables, for the next cycle's solve (``goal_rows=``).
+    # Gauss-Newton, goal-only problems: the goal rows (the residual's Jacobian, scaled
+    # by sqrt(2 lambda_2), over delta in its own units) at the returned variables, for
+    # the next cycle's solve (``goal_rows=``).
     goal_rows: Optional[torch.Tensor] = None
     linearisations: int = 0   # Gauss-Newton: backward passes (a carried model needs none)
 

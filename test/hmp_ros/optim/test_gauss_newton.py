@@ -205,6 +205,28 @@ def test_carried_goal_rows_replace_the_backward_pass(shipped, make_history, key_
     assert tight.solver.carries_goal_rows()
 
 
+def test_carried_rows_are_read_in_the_weights_of_the_solve_reading_them(
+        shipped, make_history, key_points):
+    # Rows handed on are in delta's units; a solve whose channel weights differ from
+    # those they were made under (off_limb_control follows a gate) takes them into its
+    # own variables: exact rows at the start point then give the exact step.
+    roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
+    cfg = GN.with_solver(max_iterations=1, max_evaluations=2, secant_steps=0,
+                         carried_probes=0, trial_steps=5, carried_trial_steps=5)
+    weighted = cfg.replace(base_position_control=1000.0)
+    task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
+    start = {'delta': torch.full((30, 66), 1e-3)}
+    rows = gn.goal_rows_at(MotionProblem(cfg, task, dtype=torch.float32), start['delta'],
+                           cfg.solver)      # made under weights 1
+    problem = MotionProblem(weighted, task, dtype=torch.float32)
+    carried = problem.solve(start, goal_rows=rows)
+    exact = problem.solve(start, goal_rows=None)
+    assert carried.linearisations == 0 and exact.linearisations == 1
+    assert carried.cost_final < carried.cost_initial
+    torch.testing.assert_close(carried.variables['delta'], exact.variables['delta'],
+                               rtol=1e-3, atol=1e-6)
+
+
 def test_the_first_pass_also_gives_the_network_prediction(shipped, make_history, key_points):
     # A warm start (delta != 0) without the network's own prediction: the solver
     # computes it as one more row of its first batched pass.
@@ -285,8 +307,9 @@ def test_crossing_robot_yields_more_than_the_human(key_points, walker_crossing):
 
 
 def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_points):
-    # The preparation phase's rows: d(goal point)/dz (z = delta, its base-position
-    # channels scaled by sqrt(base_position_control), here 1000), scaled as the goal residual,
+    # The preparation phase's rows: d(goal point)/d(delta), in delta's own units
+    # whatever the channel weights (the solver's z scales the base-position channels
+    # by sqrt(base_position_control), here 1000), scaled as the goal residual,
     # checked against central differences along random directions.
     roll, kp, goal = walking_goal(shipped, make_history, key_points, [0.05, -0.1, 0.15])
     task = HumanTask(roll, kp, 30, goal=goal, goal_index=WRIST, batched=True)
@@ -303,8 +326,14 @@ def test_goal_rows_at_are_the_goal_points_jacobian(shipped, make_history, key_po
         with torch.no_grad():
             ahead, back = (kp(roll(delta + s * v))[-1, WRIST].double() for s in (1.0, -1.0))
         finite = (ahead - back) / 2
-        linear = rows @ (v.double() * weighted_gn.control_channel_weights().sqrt()).reshape(-1) / scale
+        linear = rows @ v.double().reshape(-1) / scale
         assert float((linear - finite).norm()) < 0.05 * float(finite.norm()), (linear, finite)
+    # The same rows under other weights: a cycle whose weights moved (off_limb_control
+    # follows a gate) reads its predecessor's rows right.
+    plain = gn.goal_rows_at(MotionProblem(GN, task, dtype=torch.float32), delta, GN.solver)
+    base = weighted_gn.control_channel_weights() != 1
+    assert bool(base.any())
+    torch.testing.assert_close(plain, rows, rtol=1e-6, atol=1e-9)
     # Not goal-only (an obstacle term): no rows to carry.
     scene = Scene([Sphere(goal + np.array([0.0, 0.0, 1.0]), 0.1)])
     assert gn.goal_rows_at(MotionProblem(GN, task, scene=scene, dtype=torch.float32),
