@@ -34,6 +34,8 @@ from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .goal_error import end_of_horizon_goal_error
+
 if TYPE_CHECKING:       # online imports this module
     from .online import Prediction
 
@@ -80,10 +82,8 @@ def continued(prediction: 'Prediction', stamp_ns: int, horizon: int, frame_ns: f
                          f'{prediction.last_stamp_ns}: nothing of it lies in a {horizon}-frame '
                          'horizon after the frame')
     key_points = prediction.key_points[:keep]
-    goal_error = None
-    if goal is not None and goal_index is not None:
-        goal = np.asarray(goal, dtype=np.float64).reshape(-1)
-        goal_error = float(np.linalg.norm(key_points[-1, goal_index, :goal.size] - goal))
+    goal_error = None if goal_index is None else \
+        end_of_horizon_goal_error(key_points, goal_index, goal)
     network = prediction.network_states_urdf
     return dataclasses.replace(
         prediction, stamps_ns=prediction.stamps_ns[:keep],

@@ -91,6 +91,7 @@ from . import late_answers as late_answer_modes
 from . import limits
 from . import rotations
 from . import state as state_layout
+from .goal_error import end_of_horizon_goal_error
 from .kinematics import HumanModel
 from .model.predictor import MotionPredictor, PreparedRollout
 from .optim.config import OptimizationConfig
@@ -830,11 +831,8 @@ class OnlinePredictor:
             age = 0.0 if now_ns is None else (int(now_ns) - end) / NS_PER_S
             reason = 'network (batched)' if deltas[i] is None else \
                 'the newest solve\'s delta, carried on (batched, not re-solved)'
-            goal_error = None
-            goal = self.goal(person)
-            if goal is not None and deltas[i] is not None:
-                goal_error = float(np.linalg.norm(
-                    points[i, -1, self.goal_key_index(person), :goal.size] - goal))
+            goal_error = None if deltas[i] is None else end_of_horizon_goal_error(
+                points[i], self.goal_key_index(person), self.goal(person))
             out.append(Prediction(person, end + steps, urdf[i], points[i], False, False, 0.0,
                                   predict_time, end, self.rate, age, reason=reason,
                                   network_states_urdf=network_urdf[i], goal_error=goal_error,
@@ -958,9 +956,7 @@ class OnlinePredictor:
         else:
             with torch.no_grad():
                 key_points = self.human.torch_key_points(future, 'expmap').numpy()
-        goal_error = None
-        if goal is not None:
-            goal_error = float(np.linalg.norm(key_points[-1, goal_index, :goal.size] - goal))
+        goal_error = end_of_horizon_goal_error(key_points, goal_index, goal)
         stamps = newest + np.round(np.arange(1, horizon + 1) * self.frame_ns).astype(np.int64)
         age = 0.0 if now_ns is None else (int(now_ns) - newest) / NS_PER_S
         prediction = Prediction(person, stamps, state_layout.expmap_to_urdf(future.numpy()),

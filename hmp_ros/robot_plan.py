@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from . import state as state_layout
+from .goal_error import end_of_horizon_goal_error
 from .model.predictor import PreparedRollout
 from .online import DEFAULT_PERSON, NS_PER_S, OnlinePredictor, Prediction
 from .optim.config import OptimizationConfig
@@ -398,11 +399,7 @@ class JointPlanner:
                       else f'person solve: no progress within the budget: {result.reason}')
         else:
             reason = 'joint plan'
-        goal = cycle.task.goal
-        goal_error = None
-        if goal is not None:
-            goal = np.asarray(goal, dtype=np.float64).reshape(-1)
-            goal_error = float(np.linalg.norm(points[-1, cycle.task.goal_index, :goal.size] - goal))
+        goal_error = end_of_horizon_goal_error(points, cycle.task.goal_index, cycle.task.goal)
         stamps = cycle.newest + np.round(np.arange(1, self.horizon + 1)
                                          * online.frame_ns).astype(np.int64)
         return Prediction(
