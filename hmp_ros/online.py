@@ -983,10 +983,9 @@ class OnlinePredictor:
         if not stamps:
             return []
         person = prediction.person
-        goal = self.goal(person)
-        index = self.goal_key_index(person) if goal is not None else None
         return late_answer_modes.continued_answers(prediction, stamps, self.horizon,
-                                                   self.frame_ns, now_ns, goal, index)
+                                                   self.frame_ns, now_ns, self.goal(person),
+                                                   self.goal_key_index(person))
 
     def _late_answers(self, ends, histories: Optional[np.ndarray], deltas,
                       states: Optional[torch.Tensor], predict_time: float,
